@@ -1,0 +1,1 @@
+"""agent package: see ../shared/DESIGN.md; filled by later issues."""

@@ -1,0 +1,1 @@
+"""dataset package: see ../shared/DESIGN.md; filled by later issues."""

@@ -1,0 +1,1 @@
+"""expert package: see ../shared/DESIGN.md; filled by later issues."""

@@ -1,0 +1,1 @@
+"""scenarios package: see ../shared/DESIGN.md; filled by later issues."""

@@ -1,0 +1,1 @@
+"""The world: maps, actors, signals, kinematics, collisions, sensors and the gymnasium env."""

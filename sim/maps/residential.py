@@ -1,0 +1,1 @@
+"""Residential area (placeholder until built)."""
