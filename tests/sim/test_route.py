@@ -10,6 +10,7 @@ import pytest
 
 from sim.geometry import wrap_angle
 from sim.map import Map
+from sim.map_builder import MapBuilder
 from sim.maps import build_map
 from sim.route import (
     Route,
@@ -213,3 +214,34 @@ def test_plan_through_waypoints(world: Map) -> None:
     assert abs(route.length_m - full.length_m) < 5.0
     with pytest.raises(ValueError, match="two waypoints"):
         plan_route_through(world, full.points[:1])
+
+
+@pytest.fixture(scope="module")
+def curve_road() -> Map:
+    """One curved three-lane one-way road (no junctions, no successors)."""
+    b = MapBuilder("curve", 0, {})
+    t = np.linspace(0.0, np.pi / 2, 60)
+    b.add_road(np.stack([200 * np.sin(t), 200 - 200 * np.cos(t)], 1), 3, 0, 20.0)
+    return b.finish()
+
+
+def test_two_changes_in_one_section(curve_road: Map) -> None:
+    lt = curve_road.lanes
+    left = int(np.flatnonzero((lt.left == -1) & (lt.right >= 0))[0])
+    right = int(lt.right[lt.right[left]])
+    route = plan_route(curve_road, _xy(curve_road, left, 20.0), _xy(curve_road, right, 250.0))
+    _check_spacing(route)
+    _check_consistent(curve_road, route)
+    assert list(dict.fromkeys(route.lanes.tolist())) == [left, int(lt.right[left]), right]
+    assert (route.options == RoadOption.CHANGELANERIGHT).sum() >= 40
+    assert not (route.options == RoadOption.CHANGELANELEFT).any()
+
+
+def test_no_path_names_points(curve_road: Map) -> None:
+    lane = int(np.flatnonzero(curve_road.lanes.left == -1)[0])
+    with pytest.raises(ValueError, match=r"no route from start point \("):
+        plan_route(curve_road, _xy(curve_road, lane, 100.0), _xy(curve_road, lane, 50.0))
+    # a change squeezed into too little room is not possible either
+    other = int(curve_road.lanes.right[lane])
+    with pytest.raises(ValueError, match="no route"):
+        plan_route(curve_road, _xy(curve_road, lane, 100.0), _xy(curve_road, other, 103.0))
