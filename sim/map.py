@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from highway_env.road.road import RoadNetwork
 
-from sim.geometry import lateral, wrap_angle
+from sim.geometry import lateral
 from sim.types import JunctionControl, LaneKind, RoadOption
 
 
@@ -276,12 +276,13 @@ class Map:
             return -1, 0.0, 0.0
         lt = self.lanes
         lane_of = self._grid.lane_of_point[cand]
-        ok = np.isin(lt.kind[lane_of], kinds)
+        mask = np.zeros(8, bool)
+        mask[list(kinds)] = True
         rel = np.asarray(xy, float) - lt.points[cand]
         dist = np.hypot(rel[:, 0], rel[:, 1])
-        cost = dist + np.where(ok, 0.0, 1e6)
+        cost = dist + np.where(mask[lt.kind[lane_of]], 0.0, 1e6)
         if heading is not None:
-            dh = np.abs(wrap_angle(lt.point_heading[cand] - heading))
+            dh = np.abs((lt.point_heading[cand] - heading + np.pi) % (2 * np.pi) - np.pi)
             cost = cost + np.where(dh > np.pi / 2, 1e3, dh)
         j = int(np.argmin(cost))
         if cost[j] >= 1e3 or dist[j] > max_dist_m:
@@ -315,34 +316,34 @@ class LaneInfo:
 
 
 class PointGrid:
-    """A uniform grid over lane polyline points for nearest-lane queries (CSR layout)."""
+    """A uniform grid over lane polyline points for nearest-lane queries (CSR layout).
 
-    def __init__(self, points: np.ndarray, lane_of_point: np.ndarray, cell_m: float = 8.0):
+    Each point is filed under its own cell and the 8 around it, so one cell lists every point
+    within `cell_m` of any position inside it.
+    """
+
+    def __init__(self, points: np.ndarray, lane_of_point: np.ndarray, cell_m: float = 6.0):
         self.cell = cell_m
         self.lane_of_point = lane_of_point
-        self.origin = points.min(axis=0) - cell_m
+        self.origin = points.min(axis=0) - 2 * cell_m
         ij = np.floor((points - self.origin) / cell_m).astype(np.int64)
-        self.shape = ij.max(axis=0) + 2
-        keys = ij[:, 0] * self.shape[1] + ij[:, 1]
-        order = np.argsort(keys, kind="stable")
-        self.order = order
-        self.bounds = np.searchsorted(keys[order], np.arange(self.shape[0] * self.shape[1] + 1))
+        self.shape = ij.max(axis=0) + 3
+        di, dj = np.meshgrid([-1, 0, 1], [-1, 0, 1], indexing="ij")
+        keys = ((ij[:, 0, None] + di.ravel()) * self.shape[1] + ij[:, 1, None] + dj.ravel())
+        owner = np.repeat(np.arange(len(points)), 9)
+        order = np.argsort(keys.ravel(), kind="stable")
+        self.members = owner[order]
+        self.bounds = np.searchsorted(keys.ravel()[order],
+                                      np.arange(self.shape[0] * self.shape[1] + 1))
 
     def near(self, xy: np.ndarray) -> np.ndarray:
-        """Point indices in the 3x3 cells around `xy` (2,)."""
-        i, j = np.floor((xy - self.origin) / self.cell).astype(np.int64)
-        out = []
-        for di in (-1, 0, 1):
-            ii = i + di
-            if not 0 <= ii < self.shape[0]:
-                continue
-            j0, j1 = max(j - 1, 0), min(j + 1, self.shape[1] - 1)
-            if j0 > j1:
-                continue
-            a = self.bounds[ii * self.shape[1] + j0]
-            b = self.bounds[ii * self.shape[1] + j1 + 1]
-            out.append(self.order[a:b])
-        return np.concatenate(out) if out else np.zeros(0, np.int64)
+        """Indices of points filed under the cell holding `xy` (2,)."""
+        i = int((xy[0] - self.origin[0]) // self.cell)
+        j = int((xy[1] - self.origin[1]) // self.cell)
+        if not (0 <= i < self.shape[0] and 0 <= j < self.shape[1]):
+            return self.members[:0]
+        k = i * self.shape[1] + j
+        return self.members[self.bounds[k]: self.bounds[k + 1]]
 
 
 __all__ = [

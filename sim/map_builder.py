@@ -274,6 +274,10 @@ class MapBuilder:
                     self.lights.append(light)
                     ln.light = light.id
                     phases.setdefault(_phase_of(ends, ai), []).append(light.id)
+                elif control == JunctionControl.SIGNALIZED and ln.kind == LaneKind.BIKE:
+                    # the bike lane obeys the head of the driving lane beside it
+                    beside = [i for i in road.incoming(end) if self.lanes[i].light >= 0]
+                    ln.light = self.lanes[beside[-1]].light if beside else -1
                 elif control == JunctionControl.ALL_WAY_STOP or (
                         control == JunctionControl.PRIORITY and ai not in major):
                     sign = StopSign(len(self.stop_signs), jid, lane, ln.hold_s, stop_line, trig,

@@ -1,0 +1,63 @@
+"""World configuration: a frozen dataclass with validated fields, built from plain dicts."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from sim.ego import EgoConfig
+from sim.maps import map_params
+from sim.traffic import TrafficConfig
+
+DT = 1.0 / 20.0  # the fixed simulation step (s)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """What world to simulate.
+
+    map / map_seed / map_params: which map builder, its seed and parameter overrides.
+    vehicles_count / pedestrians_count: background actors held within `traffic_radius_m` of
+    the ego (spawned at least `spawn_min_dist_m` away once the episode runs).
+    """
+
+    map: str = "urban"
+    map_seed: int = 0
+    map_params: dict = field(default_factory=dict)
+    vehicles_count: int = 40
+    pedestrians_count: int = 20
+    traffic_radius_m: float = 160.0
+    spawn_min_dist_m: float = 40.0
+    traffic: TrafficConfig = TrafficConfig()
+    ego: EgoConfig = EgoConfig()
+
+    def __post_init__(self):
+        for key in ("vehicles_count", "pedestrians_count"):
+            v = getattr(self, key)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise ValueError(f"config: {key!r} = {v!r} must be an integer >= 0")
+        for key in ("traffic_radius_m", "spawn_min_dist_m"):
+            v = getattr(self, key)
+            if not isinstance(v, int | float) or v < 0:
+                raise ValueError(f"config: {key!r} = {v!r} must be a number >= 0")
+        map_params(self.map, self.map_params)  # rejects unknown maps and bad map parameters
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> WorldConfig:
+        """Build from a flat dict; nested `traffic` / `ego` dicts override those configs.
+        Unknown keys raise ValueError naming the key."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw: dict[str, Any] = {}
+        for k, v in d.items():
+            if k not in names:
+                raise ValueError(f"config: unknown key {k!r} (value {v!r}); known: {sorted(names)}")
+            if k in ("traffic", "ego") and isinstance(v, dict):
+                sub = TrafficConfig if k == "traffic" else EgoConfig
+                sub_names = {f.name for f in dataclasses.fields(sub)}
+                for kk in v:
+                    if kk not in sub_names:
+                        raise ValueError(f"config: unknown key {k}.{kk!r} (value {v[kk]!r})")
+                v = sub(**v)
+            kw[k] = v
+        return cls(**kw)

@@ -1,0 +1,494 @@
+"""Background traffic: vehicles and cyclists that follow lanes, vectorised over actors.
+
+Each actor sits on a lane at arc length `s` with a lateral offset `d` (used while changing lanes)
+and carries the next `K` lanes it will drive (`path`). Per step, for all actors at once:
+- leaders: every lane-bound occupant (traffic, the ego, scenario actors, busy crosswalks) is
+  sorted by (lane, s); an actor's leader is the next occupant on its lane or on the first lane
+  of its path that holds one;
+- hold points: an actor stops at the stop line of a junction entry until the junction grants it
+  passage: red lights hold it (yellow too unless it cannot stop comfortably), stop signs hold it
+  until it has stopped; the grant requires every conflicting connector to be clear, the exit to
+  have room, and goes to higher-priority movements first (straight before permissive left,
+  major road before minor, first stopped first served at all-way stops);
+- speed: the Intelligent Driver Model towards the leader or the hold point, with desired speed
+  capped by the speed limit, the lane's curvature and, ahead of time, the next lane's limit;
+- lane changes on multi-lane roads when a slower leader blocks and the target gaps are safe,
+  and forced ones off merge lanes that end; the actor slides across at `lat_speed_mps`.
+Python loops run only over the few actors that cross into a new lane or ask for a junction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.actors import ActorTable, IdSource
+from sim.map import Map
+from sim.types import ActorKind, Controller, LaneKind, LightState
+
+K = 3  # lanes of look-ahead path
+RED, YELLOW = int(LightState.RED), int(LightState.YELLOW)
+FAR = 1e4
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """IDM and behaviour constants (SI units)."""
+
+    accel_mps2: float = 1.6  # IDM maximum acceleration
+    comfort_decel_mps2: float = 2.5  # IDM comfortable deceleration
+    max_decel_mps2: float = 8.0
+    headway_s: float = 1.2
+    min_gap_m: float = 2.0
+    speed_factor: tuple[float, float] = (0.85, 1.05)  # desired speed / limit
+    bike_speed_mps: tuple[float, float] = (3.5, 5.5)
+    lateral_accel_mps2: float = 2.5  # sets curve speeds: v = sqrt(a_lat * radius)
+    request_time_s: float = 3.5  # ask a junction for passage this long before the stop line
+    request_min_m: float = 12.0
+    lat_speed_mps: float = 1.0  # lateral speed while changing lanes
+    lane_change_every_s: float = 4.0
+    bike_share: float = 0.1  # share of spawned actors that are cyclists where bike lanes exist
+    truck_share: float = 0.08
+
+
+class Traffic:
+    """All lane-following actors. T rows; every array is (T,) unless noted."""
+
+    def __init__(self, world_map: Map, rng: np.random.Generator, ids: IdSource,
+                 config: TrafficConfig = TrafficConfig()):
+        self.map = world_map
+        self.rng = rng
+        self.ids = ids
+        self.cfg = config
+        lt = world_map.lanes
+        self.lt = lt
+        L = len(lt)
+        self.n_lanes = L
+        self.is_conn = lt.junction >= 0
+        # speed each lane allows: limit and curvature
+        curv = np.zeros(L)
+        for i in range(L):
+            h = lt.point_heading[lt.start[i]: lt.start[i] + lt.count[i]]
+            if len(h) > 2:
+                dh = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi) / lt.spacing[i]
+                curv[i] = np.convolve(dh, np.ones(3) / 3, "same").max()
+        self.lane_vmax = np.minimum(lt.speed_limit, np.sqrt(config.lateral_accel_mps2 /
+                                                            np.maximum(curv, 1e-4)))
+        nsucc = (lt.successors >= 0).sum(axis=1)
+        neighbour_goes_on = np.zeros(L, bool)
+        for side in (lt.left, lt.right):
+            ok = side >= 0
+            neighbour_goes_on[ok] |= nsucc[side[ok]] > 0
+        self.must_merge = (nsucc == 0) & neighbour_goes_on
+        self.dead_end = (nsucc == 0) & ~self.must_merge
+        self.hold_s = np.where(np.isnan(lt.hold_s), FAR, lt.hold_s)
+        self.has_hold = ~np.isnan(lt.hold_s)
+        # arrays over lanes padded with one "no lane" entry (index L) that paths use as filler
+        self.pad = L
+        self.has_stop_sign = lt.stop_sign >= 0
+        self.idm_k = 1.0 / (2 * np.sqrt(config.accel_mps2 * config.comfort_decel_mps2))
+        self.lane_ids = np.arange(L + 1)
+        self.len_pad = np.append(lt.length, FAR)
+        self.vmax_pad = np.append(self.lane_vmax, FAR)
+        self.wall_s = np.append(np.where(self.must_merge, lt.length, FAR), FAR)
+        cw = [c.lanes for c in world_map.crosswalks]
+        rows = np.concatenate(cw) if cw else np.zeros((0, 3))
+        self.cw_lane = rows[:, 0].astype(np.int64)
+        self.cw_s = np.maximum(rows[:, 1] - 1.0, 0.0)
+        self.cw_id = np.repeat(np.arange(len(cw)), [len(c) for c in cw]).astype(np.int64)
+        spawn_ok = (lt.junction < 0) & (lt.kind != LaneKind.PARKING) & (lt.length > 25) & ~(
+            self.must_merge)
+        pts_lane = np.repeat(np.arange(L), lt.count)
+        pts_s = (np.arange(len(pts_lane)) - lt.start[pts_lane]) * lt.spacing[pts_lane]
+        keep = spawn_ok[pts_lane] & (pts_s > 8) & (pts_s < lt.length[pts_lane] - 15)
+        self.spawn_lane = pts_lane[keep]
+        self.spawn_s = pts_s[keep]
+        self.spawn_xy = lt.points[keep]
+        self._alloc(0)
+
+    # ---- state ------------------------------------------------------------------------------
+    def _alloc(self, n: int) -> None:
+        self.id = np.zeros(n, np.int64)
+        self.kind = np.zeros(n, np.int64)
+        self.role = np.zeros(n, np.int64)
+        self.lane = np.zeros(n, np.int64)
+        self.s = np.zeros(n)
+        self.d = np.zeros(n)
+        self.v = np.zeros(n)
+        self.acc = np.zeros(n)
+        self.v_des = np.zeros(n)
+        self.length = np.zeros(n)
+        self.width = np.zeros(n)
+        self.height = np.zeros(n)
+        self.path = np.zeros((n, K), np.int64)
+        self.granted = np.zeros(n, bool)
+        self.stopped = np.zeros(n, bool)
+        self.wait_since = np.full(n, np.inf)
+        self.lc_from = -np.ones(n, np.int64)
+        self.lc_timer = np.zeros(n)
+        self.heading = np.zeros(n)
+        self.xy = np.zeros((n, 2))
+
+    _COLUMNS = ("id", "kind", "role", "lane", "s", "d", "v", "acc", "v_des", "length", "width",
+                "height", "path", "granted", "stopped", "wait_since", "lc_from", "lc_timer",
+                "heading", "xy")
+
+    def __len__(self) -> int:
+        return len(self.id)
+
+    def _keep(self, mask: np.ndarray) -> None:
+        for k in self._COLUMNS:
+            setattr(self, k, getattr(self, k)[mask])
+
+    def _append(self, cols: dict) -> None:
+        for k in self._COLUMNS:
+            setattr(self, k, np.concatenate([getattr(self, k), cols[k]]))
+
+    def remove(self, ids: np.ndarray) -> None:
+        """Despawn actors by id."""
+        self._keep(~np.isin(self.id, ids))
+
+    def table(self) -> ActorTable:
+        n = len(self)
+        return ActorTable(id=self.id, kind=self.kind, controller=np.full(n, Controller.TRAFFIC),
+                          xy=self.xy, heading=self.heading, speed=self.v, length=self.length,
+                          width=self.width, height=self.height, lane=self.lane, s=self.s,
+                          role=self.role)
+
+    # ---- spawning ---------------------------------------------------------------------------
+    def spawn(self, n: int, center: np.ndarray | None = None, radius_m: float = np.inf,
+              min_dist_m: float = 0.0, occupants: tuple[np.ndarray, np.ndarray] | None = None
+              ) -> np.ndarray:
+        """Spawn up to `n` actors on free lane spots between `min_dist_m` and `radius_m` from
+        `center` (anywhere when None). `occupants` (xy (M, 2), lane-free) are other actors to
+        keep clear of. Returns the new ids."""
+        if n <= 0 or len(self.spawn_lane) == 0:
+            return np.zeros(0, np.int64)
+        cand = np.arange(len(self.spawn_lane))
+        if center is not None:
+            dist = np.linalg.norm(self.spawn_xy - center, axis=1)
+            cand = cand[(dist <= radius_m) & (dist >= min_dist_m)]
+        if len(cand) == 0:
+            return np.zeros(0, np.int64)
+        order = self.rng.permutation(cand)[: 8 * n]
+        taken_xy = [self.xy] + ([occupants[0]] if occupants is not None else [])
+        taken = np.concatenate(taken_xy) if taken_xy else np.zeros((0, 2))
+        chosen: list[int] = []
+        for c in order:
+            p = self.spawn_xy[c]
+            if len(taken) and np.min(np.sum((taken - p) ** 2, axis=1)) < 18.0 ** 2:
+                continue
+            chosen.append(int(c))
+            taken = np.vstack([taken, p])
+            if len(chosen) == n:
+                break
+        if not chosen:
+            return np.zeros(0, np.int64)
+        idx = np.asarray(chosen)
+        m = len(idx)
+        lane = self.spawn_lane[idx]
+        bike_lane = self.lt.kind[lane] == LaneKind.BIKE
+        kind = np.where(bike_lane, ActorKind.BICYCLE, ActorKind.VEHICLE)
+        truck = (~bike_lane) & (self.rng.random(m) < self.cfg.truck_share)
+        length = np.where(bike_lane, 1.8, np.where(truck, 8.0, self.rng.uniform(4.2, 5.0, m)))
+        width = np.where(bike_lane, 0.7, np.where(truck, 2.5, self.rng.uniform(1.8, 2.0, m)))
+        height = np.where(bike_lane, 1.7, np.where(truck, 3.4, self.rng.uniform(1.4, 1.7, m)))
+        f = self.rng.uniform(*self.cfg.speed_factor, m)
+        v_des = np.where(bike_lane, self.rng.uniform(*self.cfg.bike_speed_mps, m),
+                         f * self.lt.speed_limit[lane])
+        ids = self.ids.take(m)
+        cols = dict(id=ids, kind=kind.astype(np.int64), role=np.where(truck, 3, 0),
+                    lane=lane, s=self.spawn_s[idx], d=np.zeros(m), v=0.7 * np.minimum(
+                        v_des, self.lane_vmax[lane]), acc=np.zeros(m), v_des=v_des,
+                    length=length, width=width, height=height, path=np.full((m, K), self.pad, np.int64),
+                    granted=np.zeros(m, bool), stopped=np.zeros(m, bool),
+                    wait_since=np.full(m, np.inf), lc_from=-np.ones(m, np.int64),
+                    lc_timer=self.rng.uniform(0, self.cfg.lane_change_every_s, m),
+                    heading=np.zeros(m), xy=np.zeros((m, 2)))
+        cols["path"][:, 0] = lane
+        for r in range(m):
+            self._extend(cols["path"][r], int(cols["kind"][r]))
+        self._append(cols)
+        self._update_pose()
+        return ids
+
+    def maintain(self, center: np.ndarray, count: int, radius_m: float, min_dist_m: float,
+                 occupants: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Despawn actors (role 0 or 3) beyond `radius_m` of `center`; spawn up to `count`."""
+        far = np.sum((self.xy - center) ** 2, axis=1) > radius_m ** 2
+        far &= (self.role == 0) | (self.role == 3)
+        if far.any():
+            self._keep(~far)
+        if len(self) < count:
+            self.spawn(count - len(self), center, radius_m, min_dist_m, occupants)
+
+    def _extend(self, row: np.ndarray, kind: int) -> None:
+        """Fill the -1 tail of a path row with random successors (cyclists prefer bike lanes)."""
+        succ, lk = self.lt.successors, self.lt.kind
+        for k in range(1, K):
+            if row[k] != self.pad:
+                continue
+            prev = row[k - 1]
+            if prev == self.pad:
+                return
+            opts = succ[prev][succ[prev] >= 0]
+            if kind == ActorKind.BICYCLE:
+                bikes = opts[lk[opts] == LaneKind.BIKE]
+                opts = bikes if len(bikes) else opts[lk[opts] != LaneKind.PARKING]
+            else:
+                opts = opts[lk[opts] == LaneKind.DRIVING]
+            if len(opts) == 0:
+                return
+            row[k] = opts[self.rng.integers(len(opts))] if len(opts) > 1 else opts[0]
+
+    # ---- step -------------------------------------------------------------------------------
+    def step(self, dt: float, t: float, lane_light: np.ndarray, ext: dict,
+             crosswalk_busy: np.ndarray) -> None:
+        """Advance all actors by dt (s) at time t.
+
+        lane_light: (L,) LightState per lane. ext: lane-bound occupants that traffic does not
+        move (ego, scenario actors): arrays `lane`, `s`, `v`, `half` (M,), and free obstacles
+        `xy` (Q, 2), `v_free` (Q,), `r_free` (Q,) radius m (pedestrians, anything off lanes).
+        crosswalk_busy: (C,) bool.
+        """
+        n = len(self)
+        if n == 0:
+            return
+        cfg, lt = self.cfg, self.lt
+        half = self.length / 2
+        lane0 = self.lane
+        to_end = lt.length[lane0] - self.s
+        # ---- occupancy: sort every lane-bound thing by (lane, s) ----
+        parts_lane, parts_s, parts_half, parts_v = [lane0], [self.s], [half], [self.v]
+        if (self.lc_from >= 0).any():
+            ghosts = np.flatnonzero((self.lc_from >= 0) & (np.abs(self.d) > 0.6))
+            parts_lane.append(self.lc_from[ghosts])
+            parts_s.append(self.s[ghosts])
+            parts_half.append(half[ghosts])
+            parts_v.append(self.v[ghosts])
+        if len(ext["lane"]):
+            parts_lane.append(ext["lane"])
+            parts_s.append(ext["s"])
+            parts_half.append(ext["half"])
+            parts_v.append(ext["v"])
+        if crosswalk_busy.any():
+            busy = crosswalk_busy[self.cw_id]
+            nb = int(busy.sum())
+            parts_lane.append(self.cw_lane[busy])
+            parts_s.append(self.cw_s[busy])
+            parts_half.append(np.zeros(nb))
+            parts_v.append(np.zeros(nb))
+        occ_lane = np.concatenate(parts_lane)
+        occ_s = np.concatenate(parts_s)
+        key = occ_lane * FAR + occ_s
+        order = np.argsort(key, kind="stable")
+        skey = key[order]
+        s_lane = occ_lane[order]
+        s_rear = (occ_s - np.concatenate(parts_half))[order]
+        s_v = np.concatenate(parts_v)[order]
+        # first occupant of every lane (index L is the empty "no lane" padding of paths)
+        lane_lo = np.searchsorted(s_lane, self.lane_ids)
+        lo_c = np.minimum(lane_lo[:-1], len(s_rear) - 1)
+        lane_has = lane_lo[1:] > lane_lo[:-1]
+        first_rear = self.wall_s.copy()
+        first_v = np.zeros(self.n_lanes + 1)
+        rear_has = s_rear[lo_c]
+        closer = lane_has & (rear_has < first_rear[:-1])
+        first_rear[:-1] = np.where(closer, rear_has, first_rear[:-1])
+        first_v[:-1] = np.where(closer, s_v[lo_c], 0.0)
+        # leader on the own lane: the next sorted entry above own key on the same lane
+        pos = np.searchsorted(skey, lane0 * FAR + self.s, side="right")
+        posc = np.minimum(pos, len(skey) - 1)
+        same = (pos < len(skey)) & (s_lane[posc] == lane0)
+        gap = np.where(same, s_rear[posc], self.wall_s[lane0]) - (self.s + half)
+        v_lead = np.where(same, s_v[posc], 0.0)
+        # then the first occupant along the path: distances grow along it, so the minimum wins
+        path = self.path
+        before = to_end[:, None] + np.concatenate(
+            [np.zeros((n, 1)), np.cumsum(self.len_pad[path[:, 1:-1]], axis=1)], axis=1)
+        cand = before + first_rear[path[:, 1:]] - half[:, None]
+        k = np.argmin(cand, axis=1)
+        rows = np.arange(n)
+        c_gap = cand[rows, k]
+        use = c_gap < gap
+        gap = np.where(use, c_gap, gap)
+        v_lead = np.where(use, first_v[path[rows, k + 1]], v_lead)
+        # ---- free obstacles straight ahead (pedestrians, ego in odd places) ----
+        if len(ext["xy"]):
+            rel = ext["xy"][None, :, :] - self.xy[:, None, :]
+            c, s_ = np.cos(self.heading)[:, None], np.sin(self.heading)[:, None]
+            ahead = rel[..., 0] * c + rel[..., 1] * s_
+            side = -rel[..., 0] * s_ + rel[..., 1] * c
+            reach = np.maximum(6.0, 1.6 * self.v)[:, None] + half[:, None]
+            hit = (ahead > 0) & (ahead < reach) & (
+                np.abs(side) < (self.width / 2 + 0.4)[:, None] + ext["r_free"][None])
+            if hit.any():
+                g = np.where(hit, ahead - half[:, None] - ext["r_free"][None], FAR).min(axis=1)
+                closer = g < gap
+                gap = np.where(closer, g, gap)
+                v_lead = np.where(closer, 0.0, v_lead)
+        # ---- hold points and junction grants ----
+        next1 = self.path[:, 1]
+        entering = self.has_hold[lane0] & (next1 < self.pad) & ~self.granted
+        hold_gap = self.hold_s[lane0] - self.s - half
+        light = lane_light[lane0]
+        stop_sign = self.has_stop_sign[lane0]
+        near_line = entering & (hold_gap < 2.5) & (self.v < 0.3)
+        new_stop = near_line & ~self.stopped
+        self.stopped |= near_line
+        self.wait_since = np.where(new_stop, t, self.wait_since)
+        can_stop = self.v ** 2 / (2 * cfg.comfort_decel_mps2) < hold_gap
+        may_go = (light != RED) & ((light != YELLOW) | ~can_stop)
+        may_go &= ~stop_sign | self.stopped
+        req_dist = np.maximum(cfg.request_time_s * self.v, cfg.request_min_m)
+        first_in_line = gap >= hold_gap - 0.5
+        ask = np.flatnonzero(entering & may_go & (hold_gap < req_dist) & first_in_line)
+        if len(ask):
+            self._grant(ask, occ_lane, occ_s, first_rear)
+        holding = entering & ~self.granted
+        gap = np.where(holding & (hold_gap < gap), hold_gap, gap)
+        v_lead = np.where(holding & (hold_gap <= gap), 0.0, v_lead)
+        # ---- speed: IDM ----
+        vmax = self.lane_vmax[lane0]
+        v_next = np.where(next1 < self.pad, self.vmax_pad[next1], vmax)
+        v0 = np.minimum(np.minimum(self.v_des, vmax),
+                        np.sqrt(v_next ** 2 + 2 * cfg.comfort_decel_mps2 * np.maximum(
+                            to_end - half, 0.0)))
+        v0 = np.maximum(v0, 0.5)
+        dv = self.v - v_lead
+        s_star = cfg.min_gap_m + np.maximum(0.0, self.v * (cfg.headway_s + dv * self.idm_k))
+        g = np.maximum(gap, 0.05)
+        acc = cfg.accel_mps2 * (1 - (self.v / v0) ** 4 - (s_star / g) ** 2)
+        acc = np.clip(acc, -cfg.max_decel_mps2, cfg.accel_mps2)
+        v_new = np.maximum(self.v + acc * dt, 0.0)
+        self.s = self.s + 0.5 * (self.v + v_new) * dt
+        self.acc = (v_new - self.v) / dt
+        self.v = v_new
+        # ---- lateral slide of lane changes ----
+        sliding = self.d != 0.0
+        if sliding.any():
+            step = cfg.lat_speed_mps * dt
+            self.d = np.where(np.abs(self.d) <= step, 0.0, self.d - np.sign(self.d) * step)
+            self.lc_from = np.where(self.d == 0.0, -1, self.lc_from)
+        # ---- lane transitions ----
+        over = np.flatnonzero(self.s > lt.length[self.lane])
+        if len(over):
+            self._advance(over)
+        self.lc_timer -= dt
+        due = self.lc_timer <= 0
+        if due.any():
+            self._lane_changes(np.flatnonzero(due), gap, v_lead, skey, s_lane, s_rear, occ_s,
+                               order)
+        self._update_pose()
+
+    def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, occ_s: np.ndarray,
+               first_rear: np.ndarray) -> None:
+        """Give junction passage to requesters whose movement is clear, best rank first."""
+        lt = self.lt
+        conn = self.path[ask, 1]
+        exit_lane = self.path[ask, 2]
+        prio = lt.priority[conn]
+        order = np.lexsort((self.wait_since[ask], -prio))
+        taken = np.zeros(self.n_lanes + 1, bool)
+        on_conn = lt.junction[occ_lane] >= 0
+        taken[occ_lane[on_conn]] = True
+        taken[self.path[self.granted, 1]] = True
+        early = np.zeros(self.n_lanes, bool)  # a sibling connector whose occupant is still near
+        early[occ_lane[on_conn & (occ_s < 9.0)]] = True
+        for r in order:
+            i = ask[r]
+            c = conn[r]
+            if lt.conflict[c][taken[:-1]].any():
+                continue
+            sib = lt.successors[self.lane[i]]
+            sib = sib[(sib >= 0) & (sib != c)]
+            if early[sib].any():
+                continue
+            ex = exit_lane[r]
+            if first_rear[ex] < self.length[i] + 3.0:
+                continue
+            self.granted[i] = True
+            taken[c] = True
+
+    def _advance(self, rows: np.ndarray) -> None:
+        """Move actors past their lane end onto the next path lane, or despawn at dead ends."""
+        lt = self.lt
+        gone = []
+        for i in rows:
+            while self.s[i] > lt.length[self.lane[i]]:
+                nxt = self.path[i, 1]
+                if nxt == self.pad:
+                    gone.append(i)
+                    break
+                self.s[i] -= lt.length[self.lane[i]]
+                if self.is_conn[self.lane[i]]:
+                    self.granted[i] = False
+                self.stopped[i] = False
+                self.wait_since[i] = np.inf
+                self.lc_from[i] = -1
+                self.path[i, :-1] = self.path[i, 1:]
+                self.path[i, -1] = self.pad
+                self.lane[i] = nxt
+                self._extend(self.path[i], int(self.kind[i]))
+        if gone:
+            keep = np.ones(len(self), bool)
+            keep[gone] = False
+            self._keep(keep)
+
+    def _lane_changes(self, rows: np.ndarray, gap: np.ndarray, v_lead: np.ndarray,
+                      skey: np.ndarray, s_lane: np.ndarray, s_rear: np.ndarray,
+                      occ_s: np.ndarray, order: np.ndarray) -> None:
+        """Discretionary and forced lane changes for actors whose timer ran out."""
+        lt, cfg = self.lt, self.cfg
+        self.lc_timer[rows] = cfg.lane_change_every_s
+        if len(gap) != len(self):  # some despawned this step; decide next time
+            return
+        lane = self.lane[rows]
+        ok = (self.kind[rows] == ActorKind.VEHICLE) & (self.d[rows] == 0.0) & ~self.is_conn[lane]
+        ok &= ~self.granted[rows] & (self.s[rows] < lt.length[lane] - 25.0)
+        forced = self.must_merge[lane]
+        slow = (gap[rows] < 40.0) & (v_lead[rows] < self.v_des[rows] - 2.0)
+        ok &= forced | slow
+        if not ok.any():
+            return
+        rows, lane, forced = rows[ok], lane[ok], forced[ok]
+        s = self.s[rows]
+        half = self.length[rows] / 2
+        sorted_s = occ_s[order]
+        for side in (lt.left, lt.right):
+            target = side[lane]
+            valid = target >= 0
+            tc = np.maximum(target, 0)
+            pos = np.searchsorted(skey, tc * FAR + s)
+            lead_ok = np.ones(len(rows), bool)
+            back_ok = np.ones(len(rows), bool)
+            posc = np.minimum(pos, len(skey) - 1)
+            has_lead = (pos < len(skey)) & (s_lane[posc] == tc)
+            front_gap = np.where(has_lead, s_rear[posc] - (s + half), FAR)
+            lead_ok = front_gap > np.maximum(cfg.min_gap_m + 0.6 * self.v[rows], 4.0)
+            if not forced.all():
+                lead_ok &= forced | (front_gap > gap[rows] + 10.0)
+            pb = np.maximum(pos - 1, 0)
+            has_back = (pos > 0) & (s_lane[pb] == tc)
+            back_gap = np.where(has_back, (s - half) - (sorted_s[pb] + 2.5), FAR)
+            back_ok = back_gap > np.maximum(cfg.min_gap_m + 1.0 * self.v[rows], 5.0)
+            go = valid & lead_ok & back_ok & (self.d[rows] == 0.0)
+            for r in np.flatnonzero(go):
+                i = rows[r]
+                new = int(target[r])
+                offset = lt.width[new] / 2 + lt.width[self.lane[i]] / 2
+                self.d[i] = offset if side is lt.left else -offset
+                self.lc_from[i] = self.lane[i]
+                self.lane[i] = new
+                self.path[i] = self.pad
+                self.path[i, 0] = new
+                self._extend(self.path[i], int(self.kind[i]))
+
+    def _update_pose(self) -> None:
+        lt = self.lt
+        bike_edge = np.where((self.kind == ActorKind.BICYCLE) & (
+            lt.kind[self.lane] == LaneKind.DRIVING), lt.width[self.lane] / 2 - 0.8, 0.0)
+        self.xy, h = lt.pose(self.lane, self.s, self.d + bike_edge)
+        slide = np.where(self.d != 0.0, -np.sign(self.d) * self.cfg.lat_speed_mps, 0.0)
+        self.heading = h + np.arctan2(slide, np.maximum(self.v, 1.0))

@@ -1,0 +1,137 @@
+"""The world: a map with signals, background traffic, pedestrians, scripted actors and the ego,
+stepped at a fixed 20 Hz. Every random draw comes from one generator seeded per episode.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from sim.actors import ActorTable, IdSource
+from sim.collisions import CollisionDetector, CollisionEvent, free_rows
+from sim.config import DT, WorldConfig
+from sim.ego import EgoState, ego_step
+from sim.map import Map
+from sim.maps import build_map
+from sim.scripted import Scripted
+from sim.signals import Signals
+from sim.traffic import Traffic
+from sim.types import ActorKind, Controller, LaneKind
+from sim.walkers import Walkers
+
+MAINTAIN_EVERY = 20  # steps between spawn / despawn passes (1 s)
+
+
+@lru_cache(maxsize=8)
+def _cached_map(name: str, seed: int, params: tuple) -> Map:
+    return build_map(name, seed, **dict(params))
+
+
+def get_map(config: WorldConfig) -> Map:
+    """The (immutable, cached) map a config names."""
+    return _cached_map(config.map, config.map_seed, tuple(sorted(config.map_params.items())))
+
+
+class World:
+    """One episode of the simulation. Build it, `reset`, then `step` with controls."""
+
+    def __init__(self, config: WorldConfig = WorldConfig()):
+        self.config = config
+        self.map = get_map(config)
+        self.signals = Signals(self.map)
+        self.collisions = CollisionDetector(self.map)
+        self.dt = DT
+
+    def reset(self, seed: int, ego_xy: np.ndarray, ego_heading: float, ego_speed: float = 0.0
+              ) -> None:
+        """Start an episode: the ego at `ego_xy` (2,) m facing `ego_heading` rad."""
+        self.rng = np.random.default_rng(seed)
+        self.ids = IdSource()
+        self.t = 0.0
+        self.steps = 0
+        self.ego = EgoState(float(ego_xy[0]), float(ego_xy[1]), float(ego_heading),
+                            float(ego_speed))
+        self.control = (0.0, 0.0, 0.0)
+        self.traffic = Traffic(self.map, self.rng, self.ids, self.config.traffic)
+        self.walkers = Walkers(self.map, self.rng, self.ids)
+        self.scripted = Scripted(self.ids)
+        self.signals.forced[:] = -1
+        self.events: list[CollisionEvent] = []
+        self.collisions.contacts = set()
+        self._project_ego()
+        self.light_state = self.signals.state(self.t)
+        c = self.config
+        ego_box = (self.ego.xy[None], np.zeros(1))
+        self.traffic.spawn(c.vehicles_count, self.ego.xy, c.traffic_radius_m, 12.0, ego_box)
+        self.walkers.spawn(c.pedestrians_count, self.ego.xy, c.traffic_radius_m)
+        self._table: ActorTable | None = None
+        self.collisions.detect(self.actors(), self.t, free_rows(self.actors()))
+
+    # ---- stepping ---------------------------------------------------------------------------
+    def step(self, throttle: float, steer: float, brake: float) -> list[CollisionEvent]:
+        """Advance one fixed step of 1/20 s. Returns the collisions that started in it."""
+        dt, t = self.dt, self.t
+        self.control = (float(throttle), float(steer), float(brake))
+        self.light_state = self.signals.state(t)
+        lane_light = self.signals.lane_state(self.light_state)
+        self.ego = ego_step(self.config.ego, self.ego, throttle, steer, brake, dt)
+        self._project_ego()
+        self.scripted.step(dt, t)
+        tr = self.traffic
+        veh_xy = np.vstack([tr.xy, self.ego.xy[None]])
+        veh_h = np.append(tr.heading, self.ego.heading)
+        veh_v = np.append(tr.v, self.ego.speed)
+        self.walkers.step(dt, self.light_state, veh_xy, veh_h, veh_v)
+        tr.step(dt, t, lane_light, self._external(), self.walkers.crosswalk_busy())
+        self.steps += 1
+        self.t = self.steps * dt
+        if self.steps % MAINTAIN_EVERY == 0:
+            c = self.config
+            others = np.vstack([self.ego.xy[None], self.scripted.xy])
+            tr.maintain(self.ego.xy, c.vehicles_count, c.traffic_radius_m, c.spawn_min_dist_m,
+                        (others, np.zeros(len(others))))
+            self.walkers.maintain(self.ego.xy, c.pedestrians_count, c.traffic_radius_m)
+        self._table = None
+        table = self.actors()
+        self.events = self.collisions.detect(table, self.t, free_rows(table))
+        return self.events
+
+    def _project_ego(self) -> None:
+        lane, s, d = self.map.project(self.ego.xy, self.ego.heading,
+                                      kinds=(LaneKind.DRIVING, LaneKind.BIKE, LaneKind.PARKING))
+        self.ego_lane, self.ego_s, self.ego_d = lane, s, d
+
+    def _external(self) -> dict:
+        """What traffic must not drive into but does not move: the ego (on its lane and as a
+        free obstacle), scripted actors and pedestrians (free obstacles)."""
+        cfg = self.config.ego
+        on_lane = self.ego_lane >= 0 and abs(self.ego_d) < 2.5
+        w, sc = self.walkers, self.scripted
+        return {
+            "lane": np.array([self.ego_lane] if on_lane else [], np.int64),
+            "s": np.array([self.ego_s] if on_lane else []),
+            "v": np.array([self.ego.speed] if on_lane else []),
+            "half": np.array([cfg.length_m / 2] if on_lane else []),
+            "xy": np.vstack([self.ego.xy[None], sc.xy, w.xy]),
+            "v_free": np.concatenate([[self.ego.speed], sc.speed, w.speed]),
+            "r_free": np.concatenate([[cfg.width_m / 2 + 0.2], sc.size[:, 1] / 2,
+                                      np.full(len(w.xy), 0.3)]),
+        }
+
+    # ---- views ------------------------------------------------------------------------------
+    def ego_table(self) -> ActorTable:
+        e, c = self.ego, self.config.ego
+        return ActorTable(
+            id=np.zeros(1, np.int64), kind=np.array([ActorKind.VEHICLE]),
+            controller=np.array([Controller.EGO]), xy=e.xy[None], heading=np.array([e.heading]),
+            speed=np.array([e.speed]), length=np.array([c.length_m]),
+            width=np.array([c.width_m]), height=np.array([c.height_m]),
+            lane=np.array([self.ego_lane]), s=np.array([self.ego_s]), role=np.zeros(1, np.int64))
+
+    def actors(self) -> ActorTable:
+        """Every actor, the ego first (cached until the next step)."""
+        if self._table is None:
+            self._table = ActorTable.concat([self.ego_table(), self.traffic.table(),
+                                             self.walkers.table(), self.scripted.table()])
+        return self._table
