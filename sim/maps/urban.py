@@ -83,7 +83,7 @@ def build_urban(seed: int, p: UrbanParams) -> Map:
             arms.setdefault((i, j), []).append((r, "a"))
             arms.setdefault((i, j + 1), []).append((r, "b"))
     inner = [(i, j) for i in range(1, nx - 1) for j in range(1, ny - 1)]
-    n_sig = int(round(p.signal_share * len(inner)))
+    n_sig = round(p.signal_share * len(inner))
     if len(inner) >= 2:
         n_sig = min(max(n_sig, 1), len(inner) - 1)
     signalized = {inner[k] for k in rng.permutation(len(inner))[:n_sig]}
