@@ -65,8 +65,10 @@ def build_rural(seed: int, p: RuralParams) -> Map:
         sites.append(int(s))
         s += p.junction_spacing_m * rng.uniform(0.8, 1.2)
     side = 1.0 if rng.random() < 0.5 else -1.0
-    gap_main = int(np.ceil(SIDE_LANE_M + 1.75))  # main road ends this far from the site (m)
-    gap_side = MAIN_LANE_M + 1.5  # side road starts this far from the main centre line (m)
+    # the junction area: the main road stops this far from the site, the side road starts this
+    # far from the main centre line (m), giving turning radii of about 7 m (right) to 11 m
+    gap_main = 10
+    gap_side = 9.0
 
     start = 0
     pending = None  # (main segment before the site, side road) awaiting the next segment
