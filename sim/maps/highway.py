@@ -82,6 +82,9 @@ def _carriageway(b: MapBuilder, name: str, cl: np.ndarray, n: int, v: float) -> 
     for a, c in itertools.pairwise(segs):
         for la, lc in zip(a.fwd[:n], c.fwd[:n], strict=True):
             b.link(la, lc)
+        # share the graph node so highway-env's RoadNetwork sees the chain as connected
+        for lc in c.fwd:
+            b.lanes[lc].node_from = b.lanes[a.fwd[0]].node_to
     v_ramp = RAMP_SPEED_KMH * KMH
     d_kerb = (n - 0.5) * LANE_M
     # on-ramp: arrives tangentially at the start of the acceleration lane (kerb lane n)
@@ -91,6 +94,7 @@ def _carriageway(b: MapBuilder, name: str, cl: np.ndarray, n: int, v: float) -> 
     line = along(cl, s, d_kerb + LANE_M + RAMP_OFFSET_M * (1.0 - u) ** 2)
     ramp_on = _ramp(b, line, v_ramp, f"ramp_on_{name}")
     b.lanes[ramp_on].polyline[-1] = b.lanes[accel].polyline[0]
+    b.lanes[ramp_on].node_to = b.lanes[accel].node_from
     b.link(ramp_on, accel)
     # off-ramp: leaves the end of the kerb lane of the segment before the diverge
     kerb = segs[2].fwd[n - 1]
@@ -98,6 +102,7 @@ def _carriageway(b: MapBuilder, name: str, cl: np.ndarray, n: int, v: float) -> 
     line = along(cl, s, d_kerb + RAMP_OFFSET_M * u**2)
     ramp_off = _ramp(b, line, v_ramp, f"ramp_off_{name}")
     b.lanes[ramp_off].polyline[0] = b.lanes[kerb].polyline[-1]
+    b.lanes[ramp_off].node_from = b.lanes[kerb].node_to
     b.link(kerb, ramp_off)
 
 

@@ -163,6 +163,11 @@ def test_highway_lanes_and_ramps():
     split = [i for i in range(len(lt)) if (lt.successors[i] >= 0).sum() == 2]
     assert len(split) >= 2
     assert len(m.junctions) == 0 and len(m.crosswalks) == 0
+    # highway-env's graph sees the chain: on-ramp -> mainline -> off-ramp
+    ramps = {r.name: r.groups[0][0] for r in m.roads if r.name.startswith("ramp_")}
+    idx = lt.network_index
+    path = m.network.shortest_path(idx[ramps["ramp_on_east"]][0], idx[ramps["ramp_off_east"]][1])
+    assert len(path) >= 4
     five = build_map("highway", lanes=5)
     assert max(len(r.groups[0]) for r in five.roads) == 6
 
