@@ -476,7 +476,7 @@ class Walkers:
         """Let WAITing walkers onto their crosswalk where it is allowed now."""
         rows = np.flatnonzero(self.mode == WAIT)
         cws = self.crosswalk[rows]
-        if len(rows) > 2:  # look at each crosswalk once
+        if len(rows) > 8:  # many waiting: look at each crosswalk once
             seen = self._cw_seen
             seen[:] = False
             seen[cws] = True
