@@ -98,3 +98,19 @@ def segments_intersect(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nd
     d3 = cross(B0, B1, A0)
     d4 = cross(B0, B1, A1)
     return (d1 * d2 < 0) & (d3 * d4 < 0)
+
+
+def boxes_overlap(ca: np.ndarray, ha: np.ndarray, la: float, wa: float, cb: np.ndarray,
+                  hb: np.ndarray, lb: float, wb: float) -> np.ndarray:
+    """Separating-axis test between oriented boxes A (centers (..., 2), headings (...,), length
+    la, width wa m) and B, broadcasting over the leading shapes. Returns bool overlap."""
+    d = cb - ca
+    out = np.ones(np.broadcast(ha, hb).shape, bool)
+    for h in (ha, hb):
+        for axis_h in (h, h + np.pi / 2):
+            ux, uy = np.cos(axis_h), np.sin(axis_h)
+            dist = np.abs(d[..., 0] * ux + d[..., 1] * uy)
+            ra = la / 2 * np.abs(np.cos(ha - axis_h)) + wa / 2 * np.abs(np.sin(ha - axis_h))
+            rb = lb / 2 * np.abs(np.cos(hb - axis_h)) + wb / 2 * np.abs(np.sin(hb - axis_h))
+            out &= dist <= ra + rb
+    return out

@@ -11,7 +11,7 @@ import numpy as np
 from highway_env.road.lane import LineType, PolyLaneFixedWidth, StraightLane
 from highway_env.road.road import RoadNetwork
 
-from sim.geometry import bezier, headings, lateral, offset, polyline_length, resample, wrap_angle
+from sim.geometry import bezier, boxes_overlap, headings, lateral, offset, polyline_length, resample, wrap_angle
 from sim.map import (
     Crosswalk,
     Junction,
@@ -35,6 +35,7 @@ MAX_LINKS = 6
 CROSSWALK_M = 3.0
 SIDEWALK_M = 2.5
 TRIGGER_M = 5.0
+FOOTPRINT_M = (8.0, 2.5)  # the largest vehicle: length, width (m)
 
 
 @dataclass
@@ -465,21 +466,25 @@ class MapBuilder:
         )
 
     def _conflicts(self) -> np.ndarray:
-        """Connectors of one junction conflict when their centre lines come within half their
-        widths summed (minus a margin) anywhere, unless they leave the same entry lane (those
-        follow each other) ."""
+        """Connectors of one junction conflict when vehicles on them could touch: a truck-sized
+        box (`FOOTPRINT_M`) slid along one centre line overlaps one slid along the other.
+        Connectors that leave the same entry lane do not conflict (their vehicles follow each
+        other)."""
         L = len(self.lanes)
         out = np.zeros((L, L), bool)
+        fl, fw = FOOTPRINT_M
         for j in self.junctions:
             c = list(j.connectors)
             for x, a in enumerate(c):
+                pa = self.lanes[a].polyline
+                ha = headings(pa)
                 for b in c[x + 1:]:
-                    la, lb = self.lanes[a], self.lanes[b]
-                    if la.pred == lb.pred:
+                    if self.lanes[a].pred == self.lanes[b].pred:
                         continue
-                    pa, pb = la.polyline, lb.polyline
-                    d = np.min(np.linalg.norm(pa[:, None] - pb[None], axis=-1))
-                    if d < 0.5 * (la.width + lb.width) - 0.6:
+                    pb = self.lanes[b].polyline
+                    hit = boxes_overlap(pa[:, None], ha[:, None], fl, fw, pb[None],
+                                        headings(pb)[None], fl, fw)
+                    if hit.any():
                         out[a, b] = out[b, a] = True
         return out
 

@@ -29,6 +29,8 @@ from sim.types import ActorKind, Controller, LaneKind, LightState
 
 K = 3  # lanes of look-ahead path
 RED, YELLOW = int(LightState.RED), int(LightState.YELLOW)
+SPLIT_M = 10.0  # how far sibling connectors stay too close to ignore each other (m)
+MAX_SIBLINGS = 4
 FAR = 1e4
 
 
@@ -86,17 +88,26 @@ class Traffic:
         self.has_hold = ~np.isnan(lt.hold_s)
         # arrays over lanes padded with one "no lane" entry (index L) that paths use as filler
         self.pad = L
+        # siblings[i]: the other connectors leaving the entry lane of connector i (-1 padded)
+        self.siblings = -np.ones((L, MAX_SIBLINGS), np.int64)
+        for i in np.flatnonzero(self.is_conn):
+            src = lt.predecessors[i, 0]
+            sib = [c for c in lt.successors[src] if c >= 0 and c != i][:MAX_SIBLINGS]
+            self.siblings[i, :len(sib)] = sib
         self.has_stop_sign = lt.stop_sign >= 0
         self.idm_k = 1.0 / (2 * np.sqrt(config.accel_mps2 * config.comfort_decel_mps2))
         self.lane_ids = np.arange(L + 1)
         self.len_pad = np.append(lt.length, FAR)
-        self.vmax_pad = np.append(self.lane_vmax, FAR)
+        self.v_cap = self.lane_vmax
+        self.vmax2_pad = np.append(self.lane_vmax ** 2, FAR)
+        self.two_b = 2 * config.comfort_decel_mps2
         self.wall_s = np.append(np.where(self.must_merge, lt.length, FAR), FAR)
         cw = [c.lanes for c in world_map.crosswalks]
         rows = np.concatenate(cw) if cw else np.zeros((0, 3))
         self.cw_lane = rows[:, 0].astype(np.int64)
         self.cw_s = np.maximum(rows[:, 1] - 1.0, 0.0)
-        self.cw_id = np.repeat(np.arange(len(cw)), [len(c) for c in cw]).astype(np.int64)
+        bounds = np.cumsum([0] + [len(c) for c in cw])
+        self.cw_rows = [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         spawn_ok = (lt.junction < 0) & (lt.kind != LaneKind.PARKING) & (lt.length > 25) & ~(
             self.must_merge)
         pts_lane = np.repeat(np.arange(L), lt.count)
@@ -126,13 +137,18 @@ class Traffic:
         self.stopped = np.zeros(n, bool)
         self.wait_since = np.full(n, np.inf)
         self.lc_from = -np.ones(n, np.int64)
-        self.lc_timer = np.zeros(n)
+        self.half = np.zeros(n)
+        self.half_w_margin = np.zeros(n)
         self.heading = np.zeros(n)
         self.xy = np.zeros((n, 2))
+        self.z = np.zeros(n, complex)
+        self.unit_conj = np.ones(n, complex)
+        self.n_sliding = 0
+        self._tick = 0
 
     _COLUMNS = ("id", "kind", "role", "lane", "s", "d", "v", "acc", "v_des", "length", "width",
-                "height", "path", "granted", "stopped", "wait_since", "lc_from", "lc_timer",
-                "heading", "xy")
+                "height", "path", "granted", "stopped", "wait_since", "lc_from", "half",
+                "half_w_margin", "heading", "xy", "z", "unit_conj")
 
     def __len__(self) -> int:
         return len(self.id)
@@ -140,6 +156,7 @@ class Traffic:
     def _keep(self, mask: np.ndarray) -> None:
         for k in self._COLUMNS:
             setattr(self, k, getattr(self, k)[mask])
+        self.n_sliding = int(np.count_nonzero(self.d))
 
     def _append(self, cols: dict) -> None:
         for k in self._COLUMNS:
@@ -204,8 +221,8 @@ class Traffic:
                     length=length, width=width, height=height, path=np.full((m, K), self.pad, np.int64),
                     granted=np.zeros(m, bool), stopped=np.zeros(m, bool),
                     wait_since=np.full(m, np.inf), lc_from=-np.ones(m, np.int64),
-                    lc_timer=self.rng.uniform(0, self.cfg.lane_change_every_s, m),
-                    heading=np.zeros(m), xy=np.zeros((m, 2)))
+                    half=length / 2, half_w_margin=width / 2 + 0.4, heading=np.zeros(m),
+                    xy=np.zeros((m, 2)), z=np.zeros(m, complex), unit_conj=np.ones(m, complex))
         cols["path"][:, 0] = lane
         for r in range(m):
             self._extend(cols["path"][r], int(cols["kind"][r]))
@@ -244,142 +261,134 @@ class Traffic:
 
     # ---- step -------------------------------------------------------------------------------
     def step(self, dt: float, t: float, lane_light: np.ndarray, ext: dict,
-             crosswalk_busy: np.ndarray) -> None:
+             busy_crosswalks: np.ndarray) -> None:
         """Advance all actors by dt (s) at time t.
 
-        lane_light: (L,) LightState per lane. ext: lane-bound occupants that traffic does not
-        move (ego, scenario actors): arrays `lane`, `s`, `v`, `half` (M,), and free obstacles
-        `xy` (Q, 2), `v_free` (Q,), `r_free` (Q,) radius m (pedestrians, anything off lanes).
-        crosswalk_busy: (C,) bool.
+        lane_light: (L,) LightState per lane. ext: what traffic must not hit but does not move:
+        lane-bound occupants `lane`, `s`, `v`, `half` (M,) (the ego, scenario vehicles) and free
+        obstacles `z` (Q,) complex positions x + iy with radii `r_free` (Q,) m (pedestrians,
+        the ego wherever it is). busy_crosswalks: ids of crosswalks with someone on them.
         """
         n = len(self)
         if n == 0:
             return
         cfg, lt = self.cfg, self.lt
-        half = self.length / 2
-        lane0 = self.lane
-        to_end = lt.length[lane0] - self.s
-        # ---- occupancy: sort every lane-bound thing by (lane, s) ----
-        parts_lane, parts_s, parts_half, parts_v = [lane0], [self.s], [half], [self.v]
-        if (self.lc_from >= 0).any():
-            ghosts = np.flatnonzero((self.lc_from >= 0) & (np.abs(self.d) > 0.6))
-            parts_lane.append(self.lc_from[ghosts])
-            parts_s.append(self.s[ghosts])
-            parts_half.append(half[ghosts])
-            parts_v.append(self.v[ghosts])
+        half, lane0, s0, v = self.half, self.lane, self.s, self.v
+        to_end = lt.length[lane0] - s0
+        # ---- occupancy: every lane-bound thing sorted by (lane, s) ----
+        parts = [(lane0, s0, half, v)]
+        if self.n_sliding:
+            g = np.flatnonzero(self.lc_from >= 0)
+            parts.append((self.lc_from[g], s0[g], half[g], v[g]))
         if len(ext["lane"]):
-            parts_lane.append(ext["lane"])
-            parts_s.append(ext["s"])
-            parts_half.append(ext["half"])
-            parts_v.append(ext["v"])
-        if crosswalk_busy.any():
-            busy = crosswalk_busy[self.cw_id]
-            nb = int(busy.sum())
-            parts_lane.append(self.cw_lane[busy])
-            parts_s.append(self.cw_s[busy])
-            parts_half.append(np.zeros(nb))
-            parts_v.append(np.zeros(nb))
-        occ_lane = np.concatenate(parts_lane)
-        occ_s = np.concatenate(parts_s)
-        key = occ_lane * FAR + occ_s
-        order = np.argsort(key, kind="stable")
-        skey = key[order]
-        s_lane = occ_lane[order]
-        s_rear = (occ_s - np.concatenate(parts_half))[order]
-        s_v = np.concatenate(parts_v)[order]
-        # first occupant of every lane (index L is the empty "no lane" padding of paths)
-        lane_lo = np.searchsorted(s_lane, self.lane_ids)
-        lo_c = np.minimum(lane_lo[:-1], len(s_rear) - 1)
-        lane_has = lane_lo[1:] > lane_lo[:-1]
+            parts.append((ext["lane"], ext["s"], ext["half"], ext["v"]))
+        if len(busy_crosswalks):
+            rows = np.concatenate([self.cw_rows[c] for c in busy_crosswalks])
+            z = np.zeros(len(rows))
+            parts.append((self.cw_lane[rows], self.cw_s[rows], z, z))
+        occ_lane, occ_s, occ_half, occ_v = (np.concatenate(c) for c in zip(*parts, strict=True))
+        # near the start of a connector an occupant also blocks the connectors that leave the
+        # same entry lane: the paths have not yet diverged
+        near = np.flatnonzero(self.is_conn[occ_lane] & (occ_s < SPLIT_M))
+        if len(near):
+            sib = self.siblings[occ_lane[near]]
+            r, k = np.nonzero(sib >= 0)
+            src = near[r]
+            occ_lane = np.append(occ_lane, sib[r, k])
+            occ_s, occ_half, occ_v = (np.append(x, x[src]) for x in (occ_s, occ_half, occ_v))
+        order = np.argsort(occ_lane * FAR + occ_s, kind="stable")
+        s_lane = np.append(occ_lane[order], self.pad)  # sentinel: nothing after the last
+        s_rear = (occ_s - occ_half)[order]
+        s_v = occ_v[order]
+        # first occupant per lane (merge lanes end in a wall; index L pads paths)
+        head = np.flatnonzero(s_lane[1:-1] != s_lane[:-2]) + 1
+        head = np.concatenate([[0], head])
         first_rear = self.wall_s.copy()
-        first_v = np.zeros(self.n_lanes + 1)
-        rear_has = s_rear[lo_c]
-        closer = lane_has & (rear_has < first_rear[:-1])
-        first_rear[:-1] = np.where(closer, rear_has, first_rear[:-1])
-        first_v[:-1] = np.where(closer, s_v[lo_c], 0.0)
-        # leader on the own lane: the next sorted entry above own key on the same lane
-        pos = np.searchsorted(skey, lane0 * FAR + self.s, side="right")
-        posc = np.minimum(pos, len(skey) - 1)
-        same = (pos < len(skey)) & (s_lane[posc] == lane0)
-        gap = np.where(same, s_rear[posc], self.wall_s[lane0]) - (self.s + half)
-        v_lead = np.where(same, s_v[posc], 0.0)
-        # then the first occupant along the path: distances grow along it, so the minimum wins
-        path = self.path
-        before = to_end[:, None] + np.concatenate(
-            [np.zeros((n, 1)), np.cumsum(self.len_pad[path[:, 1:-1]], axis=1)], axis=1)
-        cand = before + first_rear[path[:, 1:]] - half[:, None]
-        k = np.argmin(cand, axis=1)
-        rows = np.arange(n)
-        c_gap = cand[rows, k]
-        use = c_gap < gap
-        gap = np.where(use, c_gap, gap)
-        v_lead = np.where(use, first_v[path[rows, k + 1]], v_lead)
-        # ---- free obstacles straight ahead (pedestrians, ego in odd places) ----
-        if len(ext["xy"]):
-            rel = ext["xy"][None, :, :] - self.xy[:, None, :]
-            c, s_ = np.cos(self.heading)[:, None], np.sin(self.heading)[:, None]
-            ahead = rel[..., 0] * c + rel[..., 1] * s_
-            side = -rel[..., 0] * s_ + rel[..., 1] * c
-            reach = np.maximum(6.0, 1.6 * self.v)[:, None] + half[:, None]
-            hit = (ahead > 0) & (ahead < reach) & (
-                np.abs(side) < (self.width / 2 + 0.4)[:, None] + ext["r_free"][None])
+        first_v = np.zeros(self.pad + 1)
+        hl = s_lane[head]
+        first_rear[hl] = np.minimum(s_rear[head], first_rear[hl])
+        first_v[hl] = np.where(first_rear[hl] < self.wall_s[hl], s_v[head], 0.0)
+        # leader on the own lane: the next entry in sorted order, if on the same lane
+        rank = np.empty(len(order), np.int64)
+        rank[order] = np.arange(len(order))
+        nxt = rank[:n] + 1
+        same = s_lane[nxt] == lane0
+        nxt_c = np.minimum(nxt, len(order) - 1)
+        front = s0 + half
+        gap = np.where(same, s_rear[nxt_c], self.wall_s[lane0]) - front
+        v_lead = np.where(same, s_v[nxt_c], 0.0)
+        # while sliding across, the old lane's leader still counts
+        if self.n_sliding:
+            g = np.flatnonzero((self.lc_from >= 0) & (np.abs(self.d) > 0.9))
+            if len(g):
+                okey = np.append(occ_lane[order] * FAR + occ_s[order], np.inf)
+                pos = np.searchsorted(okey, self.lc_from[g] * FAR + s0[g], side="right")
+                hit = s_lane[pos] == self.lc_from[g]
+                og = np.where(hit, s_rear[np.minimum(pos, len(order) - 1)] - front[g], FAR)
+                closer = og < gap[g]
+                gap[g] = np.where(closer, og, gap[g])
+                v_lead[g] = np.where(closer, s_v[np.minimum(pos, len(order) - 1)], v_lead[g])
+        # else the first occupant on the next two lanes of the path
+        p1, p2 = self.path[:, 1], self.path[:, 2]
+        c1 = to_end + first_rear[p1] - half
+        c2 = to_end + self.len_pad[p1] + first_rear[p2] - half
+        use = ~same & (np.minimum(c1, c2) < gap)
+        gap = np.where(use, np.minimum(c1, c2), gap)
+        v_lead = np.where(use, np.where(c1 <= c2, first_v[p1], first_v[p2]), v_lead)
+        # ---- free obstacles straight ahead (pedestrians, the ego off its lane) ----
+        zq = ext["z"]
+        if len(zq):
+            rel = (zq[None, :] - self.z[:, None]) * self.unit_conj[:, None]
+            reach = (np.maximum(6.0, 1.6 * v) + half)[:, None]
+            hit = (rel.real > 0) & (rel.real < reach) & (
+                np.abs(rel.imag) < self.half_w_margin[:, None] + ext["r_free"][None])
             if hit.any():
-                g = np.where(hit, ahead - half[:, None] - ext["r_free"][None], FAR).min(axis=1)
-                closer = g < gap
-                gap = np.where(closer, g, gap)
+                gf = np.where(hit, rel.real - ext["r_free"][None], FAR).min(axis=1) - half
+                closer = gf < gap
+                gap = np.where(closer, gf, gap)
                 v_lead = np.where(closer, 0.0, v_lead)
         # ---- hold points and junction grants ----
-        next1 = self.path[:, 1]
-        entering = self.has_hold[lane0] & (next1 < self.pad) & ~self.granted
-        hold_gap = self.hold_s[lane0] - self.s - half
+        entering = self.has_hold[lane0] & (p1 < self.pad) & ~self.granted
+        hold_gap = self.hold_s[lane0] - front
+        at_line = entering & (hold_gap < 2.5) & (v < 0.3)
+        self.wait_since = np.where(at_line & ~self.stopped, t, self.wait_since)
+        self.stopped |= at_line
         light = lane_light[lane0]
-        stop_sign = self.has_stop_sign[lane0]
-        near_line = entering & (hold_gap < 2.5) & (self.v < 0.3)
-        new_stop = near_line & ~self.stopped
-        self.stopped |= near_line
-        self.wait_since = np.where(new_stop, t, self.wait_since)
-        can_stop = self.v ** 2 / (2 * cfg.comfort_decel_mps2) < hold_gap
-        may_go = (light != RED) & ((light != YELLOW) | ~can_stop)
-        may_go &= ~stop_sign | self.stopped
-        req_dist = np.maximum(cfg.request_time_s * self.v, cfg.request_min_m)
-        first_in_line = gap >= hold_gap - 0.5
-        ask = np.flatnonzero(entering & may_go & (hold_gap < req_dist) & first_in_line)
-        if len(ask):
-            self._grant(ask, occ_lane, occ_s, first_rear)
-        holding = entering & ~self.granted
-        gap = np.where(holding & (hold_gap < gap), hold_gap, gap)
-        v_lead = np.where(holding & (hold_gap <= gap), 0.0, v_lead)
-        # ---- speed: IDM ----
-        vmax = self.lane_vmax[lane0]
-        v_next = np.where(next1 < self.pad, self.vmax_pad[next1], vmax)
-        v0 = np.minimum(np.minimum(self.v_des, vmax),
-                        np.sqrt(v_next ** 2 + 2 * cfg.comfort_decel_mps2 * np.maximum(
-                            to_end - half, 0.0)))
-        v0 = np.maximum(v0, 0.5)
-        dv = self.v - v_lead
-        s_star = cfg.min_gap_m + np.maximum(0.0, self.v * (cfg.headway_s + dv * self.idm_k))
-        g = np.maximum(gap, 0.05)
-        acc = cfg.accel_mps2 * (1 - (self.v / v0) ** 4 - (s_star / g) ** 2)
+        may_go = (light != RED) & ((light != YELLOW) | (v * v > self.two_b * hold_gap))
+        may_go &= ~self.has_stop_sign[lane0] | self.stopped
+        ask = entering & may_go & (hold_gap < np.maximum(cfg.request_time_s * v,
+                                                           cfg.request_min_m))
+        ask &= gap >= hold_gap - 0.5  # first in line
+        ask_rows = np.flatnonzero(ask)
+        if len(ask_rows):
+            self._grant(ask_rows, occ_lane, occ_s, first_rear)
+        hold = entering & ~self.granted & (hold_gap < gap)
+        gap = np.where(hold, hold_gap, gap)
+        v_lead = np.where(hold, 0.0, v_lead)
+        # ---- speed: IDM towards the leader, desired speed capped ahead of slower lanes ----
+        v0 = np.minimum(self.v_cap[lane0], np.sqrt(self.vmax2_pad[p1] + self.two_b * np.maximum(
+            to_end - half, 0.0)))
+        v0 = np.maximum(np.minimum(v0, self.v_des), 0.5)
+        s_star = cfg.min_gap_m + np.maximum(0.0, v * (cfg.headway_s + (v - v_lead) * self.idm_k))
+        acc = cfg.accel_mps2 * (1 - (v / v0) ** 4 - (s_star / np.maximum(gap, 0.05)) ** 2)
         acc = np.clip(acc, -cfg.max_decel_mps2, cfg.accel_mps2)
-        v_new = np.maximum(self.v + acc * dt, 0.0)
-        self.s = self.s + 0.5 * (self.v + v_new) * dt
-        self.acc = (v_new - self.v) / dt
+        v_new = np.maximum(v + acc * dt, 0.0)
+        self.s = s0 + 0.5 * (v + v_new) * dt
+        self.acc = (v_new - v) * (1.0 / dt)
         self.v = v_new
         # ---- lateral slide of lane changes ----
-        sliding = self.d != 0.0
-        if sliding.any():
+        if self.n_sliding:
             step = cfg.lat_speed_mps * dt
             self.d = np.where(np.abs(self.d) <= step, 0.0, self.d - np.sign(self.d) * step)
             self.lc_from = np.where(self.d == 0.0, -1, self.lc_from)
-        # ---- lane transitions ----
+            self.n_sliding = int(np.count_nonzero(self.d))
+        # ---- lane transitions, lane changes ----
         over = np.flatnonzero(self.s > lt.length[self.lane])
         if len(over):
             self._advance(over)
-        self.lc_timer -= dt
-        due = self.lc_timer <= 0
-        if due.any():
-            self._lane_changes(np.flatnonzero(due), gap, v_lead, skey, s_lane, s_rear, occ_s,
-                               order)
+        self._tick += 1
+        if self._tick % max(1, round(cfg.lane_change_every_s / dt)) == 0 and len(self) == n:
+            self._lane_changes(gap, v_lead, s_lane, s_rear, occ_s[order])
         self._update_pose()
 
     def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, occ_s: np.ndarray,
@@ -394,16 +403,10 @@ class Traffic:
         on_conn = lt.junction[occ_lane] >= 0
         taken[occ_lane[on_conn]] = True
         taken[self.path[self.granted, 1]] = True
-        early = np.zeros(self.n_lanes, bool)  # a sibling connector whose occupant is still near
-        early[occ_lane[on_conn & (occ_s < 9.0)]] = True
         for r in order:
             i = ask[r]
             c = conn[r]
             if lt.conflict[c][taken[:-1]].any():
-                continue
-            sib = lt.successors[self.lane[i]]
-            sib = sib[(sib >= 0) & (sib != c)]
-            if early[sib].any():
                 continue
             ex = exit_lane[r]
             if first_rear[ex] < self.length[i] + 3.0:
@@ -436,44 +439,37 @@ class Traffic:
             keep[gone] = False
             self._keep(keep)
 
-    def _lane_changes(self, rows: np.ndarray, gap: np.ndarray, v_lead: np.ndarray,
-                      skey: np.ndarray, s_lane: np.ndarray, s_rear: np.ndarray,
-                      occ_s: np.ndarray, order: np.ndarray) -> None:
-        """Discretionary and forced lane changes for actors whose timer ran out."""
+    def _lane_changes(self, gap: np.ndarray, v_lead: np.ndarray, s_lane: np.ndarray,
+                      s_rear: np.ndarray, s_s: np.ndarray) -> None:
+        """Discretionary lane changes past a slow leader and forced ones off ending merge lanes,
+        when the target lane has a safe gap ahead and behind. s_lane / s_rear / s_s: the sorted
+        occupancy (lane, rear arc length, centre arc length)."""
         lt, cfg = self.lt, self.cfg
-        self.lc_timer[rows] = cfg.lane_change_every_s
-        if len(gap) != len(self):  # some despawned this step; decide next time
-            return
-        lane = self.lane[rows]
-        ok = (self.kind[rows] == ActorKind.VEHICLE) & (self.d[rows] == 0.0) & ~self.is_conn[lane]
-        ok &= ~self.granted[rows] & (self.s[rows] < lt.length[lane] - 25.0)
+        lane = self.lane
+        ok = (self.kind == ActorKind.VEHICLE) & (self.d == 0.0) & ~self.is_conn[lane]
+        ok &= ~self.granted & (self.s < lt.length[lane] - 25.0)
         forced = self.must_merge[lane]
-        slow = (gap[rows] < 40.0) & (v_lead[rows] < self.v_des[rows] - 2.0)
-        ok &= forced | slow
-        if not ok.any():
+        slow = (gap < 40.0) & (v_lead < self.v_des - 2.0) & (gap > 2.0 * self.v + 4.0)
+        rows = np.flatnonzero(ok & (forced | slow))
+        if len(rows) == 0:
             return
-        rows, lane, forced = rows[ok], lane[ok], forced[ok]
-        s = self.s[rows]
-        half = self.length[rows] / 2
-        sorted_s = occ_s[order]
+        lane, forced = lane[rows], forced[rows]
+        s, half, v = self.s[rows], self.half[rows], self.v[rows]
+        key = s_lane[:-1] * FAR + s_s
         for side in (lt.left, lt.right):
             target = side[lane]
-            valid = target >= 0
             tc = np.maximum(target, 0)
-            pos = np.searchsorted(skey, tc * FAR + s)
-            lead_ok = np.ones(len(rows), bool)
-            back_ok = np.ones(len(rows), bool)
-            posc = np.minimum(pos, len(skey) - 1)
-            has_lead = (pos < len(skey)) & (s_lane[posc] == tc)
+            pos = np.searchsorted(key, tc * FAR + s)
+            posc = np.minimum(pos, len(key) - 1)
+            has_lead = (pos < len(key)) & (s_lane[posc] == tc)
             front_gap = np.where(has_lead, s_rear[posc] - (s + half), FAR)
-            lead_ok = front_gap > np.maximum(cfg.min_gap_m + 0.6 * self.v[rows], 4.0)
-            if not forced.all():
-                lead_ok &= forced | (front_gap > gap[rows] + 10.0)
+            lead_ok = front_gap > np.maximum(cfg.min_gap_m + 0.6 * v, 4.0)
+            lead_ok &= forced | (front_gap > gap[rows] + 10.0)
             pb = np.maximum(pos - 1, 0)
             has_back = (pos > 0) & (s_lane[pb] == tc)
-            back_gap = np.where(has_back, (s - half) - (sorted_s[pb] + 2.5), FAR)
-            back_ok = back_gap > np.maximum(cfg.min_gap_m + 1.0 * self.v[rows], 5.0)
-            go = valid & lead_ok & back_ok & (self.d[rows] == 0.0)
+            back_gap = np.where(has_back, (s - half) - (s_s[pb] + 2.5), FAR)
+            back_ok = back_gap > np.maximum(cfg.min_gap_m + 1.0 * v, 5.0)
+            go = (target >= 0) & lead_ok & back_ok & (self.d[rows] == 0.0)
             for r in np.flatnonzero(go):
                 i = rows[r]
                 new = int(target[r])
@@ -484,11 +480,19 @@ class Traffic:
                 self.path[i] = self.pad
                 self.path[i, 0] = new
                 self._extend(self.path[i], int(self.kind[i]))
+                self.n_sliding += 1
 
     def _update_pose(self) -> None:
+        """Positions and headings from (lane, s, d); cyclists on car lanes keep to the kerb."""
         lt = self.lt
-        bike_edge = np.where((self.kind == ActorKind.BICYCLE) & (
-            lt.kind[self.lane] == LaneKind.DRIVING), lt.width[self.lane] / 2 - 0.8, 0.0)
-        self.xy, h = lt.pose(self.lane, self.s, self.d + bike_edge)
-        slide = np.where(self.d != 0.0, -np.sign(self.d) * self.cfg.lat_speed_mps, 0.0)
-        self.heading = h + np.arctan2(slide, np.maximum(self.v, 1.0))
+        d = self.d
+        if (self.kind == ActorKind.BICYCLE).any():
+            d = d + np.where((self.kind == ActorKind.BICYCLE) & (
+                lt.kind[self.lane] == LaneKind.DRIVING), lt.width[self.lane] / 2 - 0.8, 0.0)
+        self.xy, h = lt.pose(self.lane, self.s, d)
+        if self.n_sliding:
+            slide = np.where(self.d != 0.0, -np.sign(self.d) * self.cfg.lat_speed_mps, 0.0)
+            h = h + np.arctan2(slide, np.maximum(self.v, 1.0))
+        self.heading = h
+        self.z = self.xy[:, 0] + 1j * self.xy[:, 1]
+        self.unit_conj = np.exp(-1j * h)

@@ -42,6 +42,9 @@ class World:
         self.signals = Signals(self.map)
         self.collisions = CollisionDetector(self.map)
         self.dt = DT
+        self._ego_half = np.array([config.ego.length_m / 2])
+        self._ego_r = np.array([config.ego.width_m / 2 + 0.2])
+        self._empty = np.zeros(0)
 
     def reset(self, seed: int, ego_xy: np.ndarray, ego_heading: float, ego_speed: float = 0.0
               ) -> None:
@@ -83,7 +86,8 @@ class World:
         veh_h = np.append(tr.heading, self.ego.heading)
         veh_v = np.append(tr.v, self.ego.speed)
         self.walkers.step(dt, self.light_state, veh_xy, veh_h, veh_v)
-        tr.step(dt, t, lane_light, self._external(), self.walkers.crosswalk_busy())
+        tr.step(dt, t, lane_light, self._external(),
+                np.flatnonzero(self.walkers.crosswalk_busy()))
         self.steps += 1
         self.t = self.steps * dt
         if self.steps % MAINTAIN_EVERY == 0:
@@ -103,20 +107,18 @@ class World:
         self.ego_lane, self.ego_s, self.ego_d = lane, s, d
 
     def _external(self) -> dict:
-        """What traffic must not drive into but does not move: the ego (on its lane and as a
-        free obstacle), scripted actors and pedestrians (free obstacles)."""
-        cfg = self.config.ego
+        """What traffic must not drive into but does not move: the ego (on its lane, and as a
+        free obstacle wherever it is), scripted actors and pedestrians (free obstacles)."""
+        e, w, sc = self.ego, self.walkers, self.scripted
         on_lane = self.ego_lane >= 0 and abs(self.ego_d) < 2.5
-        w, sc = self.walkers, self.scripted
+        free_xy = np.vstack([e.xy[None], sc.xy, w.xy])
         return {
             "lane": np.array([self.ego_lane] if on_lane else [], np.int64),
             "s": np.array([self.ego_s] if on_lane else []),
-            "v": np.array([self.ego.speed] if on_lane else []),
-            "half": np.array([cfg.length_m / 2] if on_lane else []),
-            "xy": np.vstack([self.ego.xy[None], sc.xy, w.xy]),
-            "v_free": np.concatenate([[self.ego.speed], sc.speed, w.speed]),
-            "r_free": np.concatenate([[cfg.width_m / 2 + 0.2], sc.size[:, 1] / 2,
-                                      np.full(len(w.xy), 0.3)]),
+            "v": np.array([e.speed] if on_lane else []),
+            "half": self._ego_half if on_lane else self._empty,
+            "z": free_xy[:, 0] + 1j * free_xy[:, 1],
+            "r_free": np.concatenate([self._ego_r, sc.size[:, 1] / 2, np.full(len(w.xy), 0.3)]),
         }
 
     # ---- views ------------------------------------------------------------------------------

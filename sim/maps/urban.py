@@ -57,8 +57,9 @@ def build_urban(seed: int, p: UrbanParams) -> Map:
         n, bike, park, _ = spec
         return n * 3.5 + 1.5 * bike + 2.5 * park
 
-    ext_x = np.array([[half(cols[i]) + 1.0 for j in range(ny)] for i in range(nx)])
-    ext_y = np.array([[half(rows[j]) + 1.0 for j in range(ny)] for i in range(nx)])
+    # junction boxes reach 4 m past the crossing road's kerbs: turns of about 6-12 m radius
+    ext_x = np.array([[half(cols[i]) + 4.0 for j in range(ny)] for i in range(nx)])
+    ext_y = np.array([[half(rows[j]) + 4.0 for j in range(ny)] for i in range(nx)])
     arms: dict[tuple[int, int], list[tuple[RoadHandle, str]]] = {}
     handles_x: dict[tuple[int, int], RoadHandle] = {}
     handles_y: dict[tuple[int, int], RoadHandle] = {}
