@@ -5,6 +5,7 @@ with its spatial index). Reports the start of each contact as a `CollisionEvent`
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +15,7 @@ from pymunk._chipmunk_cffi import lib as _cp
 from sim.actors import ActorTable
 from sim.geometry import box_corners
 from sim.map import Map, PropKind
-from sim.types import ActorKind, Controller
+from sim.types import ActorKind
 
 
 @dataclass(frozen=True)
@@ -58,37 +59,45 @@ class CollisionDetector:
         self._shapes: dict[int, tuple[pymunk.Body, pymunk.Shape]] = {}
         self.contacts: set[tuple[int, int]] = set()
 
-    def _shape(self, table: ActorTable, r: int) -> pymunk.Shape:
-        aid = int(table.id[r])
+    def _shape(self, aid: int, is_walker: bool, xy: np.ndarray, heading: float, length: float,
+               width: float) -> pymunk.Shape:
+        """The pymunk shape of actor `aid`, moved to its pose (shapes are kept per id)."""
         entry = self._shapes.get(aid)
         if entry is None:
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            if table.kind[r] == ActorKind.PEDESTRIAN:
-                shape = pymunk.Circle(body, float(table.width[r]) / 2)
+            if is_walker:
+                shape = pymunk.Circle(body, width / 2)
             else:
-                shape = pymunk.Poly.create_box(body, (float(table.length[r]),
-                                                      float(table.width[r])))
+                shape = pymunk.Poly.create_box(body, (length, width))
             entry = self._shapes[aid] = (body, shape)  # the shape only weakly holds its body
         body, shape = entry
-        body.position = (float(table.xy[r, 0]), float(table.xy[r, 1]))
-        body.angle = float(table.heading[r])
+        body.position = (float(xy[0]), float(xy[1]))
+        body.angle = heading
         shape.cache_bb()  # refresh the transformed vertices used by the narrow phase
         return shape
 
-    def detect(self, table: ActorTable, t: float, static_rows: np.ndarray) -> list[CollisionEvent]:
-        """New contacts at time t (s) among actors of `table`, and of `static_rows` (row indices:
-        actors not bound to lanes, such as the ego) against static props."""
+    def detect(self, ids: np.ndarray, xy: np.ndarray, heading: np.ndarray, length: np.ndarray,
+               width: np.ndarray, is_walker: np.ndarray, free_rows: np.ndarray, t: float,
+               table: Callable[[], ActorTable]) -> list[CollisionEvent]:
+        """New contacts at time t (s) among N actors given by ids (N,), xy (N, 2) m, heading
+        (N,) rad, length / width (N,) m and is_walker (N,) bool (walkers are circles and do not
+        collide with each other), plus contacts of the `free_rows` (actors not bound to lanes,
+        such as the ego) with static props. `table()` gives the actor table for the events."""
         now: set[tuple[int, int]] = set()
-        events: list[CollisionEvent] = []
-        n = len(table)
+        hits: list[tuple[int, int, pymunk.Vec2d]] = []
+        n = len(ids)
+
+        def shape(r: int) -> pymunk.Shape:
+            return self._shape(int(ids[r]), bool(is_walker[r]), xy[r], float(heading[r]),
+                               float(length[r]), float(width[r]))
+
         if n > 1:
-            c, s = np.abs(np.cos(table.heading)), np.abs(np.sin(table.heading))
-            hl, hw = table.length / 2, table.width / 2
-            ext = np.stack([c * hl + s * hw, s * hl + c * hw], axis=1)
-            lo, hi = table.xy - ext, table.xy + ext
-            order = np.argsort(lo[:, 0], kind="stable")
-            lo_x = lo[order, 0]
-            end = np.searchsorted(lo_x, hi[order, 0], side="right")
+            c, s = np.abs(np.cos(heading)), np.abs(np.sin(heading))
+            hl, hw = length / 2, width / 2
+            ex, ey = c * hl + s * hw, s * hl + c * hw
+            lo_x, hi_x = xy[:, 0] - ex, xy[:, 0] + ex
+            order = np.argsort(lo_x, kind="stable")
+            end = np.searchsorted(lo_x[order], hi_x[order], side="right")
             counts = np.maximum(end - np.arange(n) - 1, 0)
             total = int(counts.sum())
             if total:
@@ -96,37 +105,38 @@ class CollisionDetector:
                 starts = np.cumsum(counts) - counts
                 b = a + 1 + (np.arange(total) - np.repeat(starts, counts))
                 a, b = order[a], order[b]
-                keep = (lo[a, 1] <= hi[b, 1]) & (lo[b, 1] <= hi[a, 1])
-                both_walk = (table.kind[a] == ActorKind.PEDESTRIAN) & (
-                    table.kind[b] == ActorKind.PEDESTRIAN)
-                keep &= ~both_walk
-                for i, j in zip(a[keep], b[keep], strict=True):
-                    p = _contact(self._shape(table, i), self._shape(table, j))
+                keep = np.abs(xy[a, 1] - xy[b, 1]) <= ey[a] + ey[b]
+                keep &= ~(is_walker[a] & is_walker[b])
+                for i, j in zip(a[keep].tolist(), b[keep].tolist(), strict=True):
+                    p = _contact(shape(i), shape(j))
                     if p is not None:
-                        self._note(now, events, table, t, int(i), int(table.id[j]),
-                                   ActorKind(int(table.kind[j])), float(table.speed[j]), p)
-        for r in static_rows:
-            shape = self._shape(table, int(r))
-            for hit in self.space.shape_query(shape):
-                k = hit.shape.prop_index
-                p = hit.contact_point_set.points[0].point_a if hit.contact_point_set.points \
-                    else shape.body.position
-                self._note(now, events, table, t, int(r), static_id(k),
-                           ActorKind(int(self.prop_kind[k])), 0.0, p)
+                        hits.append((i, j, p))
+        for r in free_rows.tolist():
+            sh = shape(r)
+            for hit in self.space.shape_query(sh):
+                pts = hit.contact_point_set.points
+                hits.append((r, static_id(hit.shape.prop_index),
+                             pts[0].point_a if pts else sh.body.position))
+        events = []
+        if hits:
+            tab = table()
+            for r, other, p in hits:
+                if other >= 0:
+                    id_b, kind_b, v_b = int(tab.id[other]), int(tab.kind[other]), tab.speed[other]
+                else:
+                    id_b, kind_b, v_b = other, int(self.prop_kind[-1 - other]), 0.0
+                id_a = int(tab.id[r])
+                pair = (min(id_a, id_b), max(id_a, id_b))
+                now.add(pair)
+                if pair not in self.contacts:
+                    events.append(CollisionEvent(
+                        t, id_a, ActorKind(int(tab.kind[r])), id_b, ActorKind(kind_b),
+                        (float(p.x), float(p.y)), float(tab.speed[r]), float(v_b)))
         self.contacts = now
         if len(self._shapes) > 4 * max(n, 16):
-            alive = set(table.id.tolist())
+            alive = set(ids.tolist())
             self._shapes = {k: v for k, v in self._shapes.items() if k in alive}
         return events
-
-    def _note(self, now: set, events: list, table: ActorTable, t: float, r: int, id_b: int,
-              kind_b: ActorKind, speed_b: float, p) -> None:
-        id_a = int(table.id[r])
-        pair = (min(id_a, id_b), max(id_a, id_b))
-        now.add(pair)
-        if pair not in self.contacts:
-            events.append(CollisionEvent(t, id_a, ActorKind(int(table.kind[r])), id_b, kind_b,
-                                         (float(p.x), float(p.y)), float(table.speed[r]), speed_b))
 
 
 def _contact(a: pymunk.Shape, b: pymunk.Shape) -> pymunk.Vec2d | None:
@@ -136,9 +146,3 @@ def _contact(a: pymunk.Shape, b: pymunk.Shape) -> pymunk.Vec2d | None:
     if pts.count == 0:
         return None
     return pymunk.Vec2d(pts.points[0].pointA.x, pts.points[0].pointA.y)
-
-
-def free_rows(table: ActorTable) -> np.ndarray:
-    """Rows whose motion is not lane-bound (ego, scripted): these are checked against props."""
-    return np.flatnonzero((table.controller == Controller.EGO) |
-                          (table.controller == Controller.SCRIPT))

@@ -7,6 +7,7 @@ on lanes and projecting points onto lanes are single vectorised numpy calls.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -212,12 +213,31 @@ class LaneTable:
     conflict: np.ndarray
     network_index: tuple[tuple[str, str, int], ...]
 
+    def __post_init__(self) -> None:
+        z = self.points[:, 0] + 1j * self.points[:, 1]
+        dz = np.zeros_like(z)
+        dz[:-1] = z[1:] - z[:-1]
+        last = self.start + self.count - 1
+        dz[last] = 0.0  # never step from one lane into the next one's points
+        extra = {"points_z": z, "delta_z": dz, "unit_conj": np.exp(-1j * self.point_heading),
+                 "inv_spacing": 1.0 / self.spacing, "last_k": (self.count - 1).astype(float)}
+        for k, v in extra.items():
+            object.__setattr__(self, k, v)
+
     def __len__(self) -> int:
         return len(self.length)
 
     def polyline(self, lane: int) -> np.ndarray:
         """The centre polyline (K, 2) of one lane."""
         return self.points[self.start[lane]: self.start[lane] + self.count[lane]]
+
+    def pose_complex(self, lane: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centre-line points at arc length s (N,) m on lanes (N,) as complex x + iy (N,), and
+        the conjugate unit heading exp(-i heading) (N,) there. The fast path of `pose`."""
+        k = np.minimum(s * self.inv_spacing[lane], self.last_k[lane])
+        i0 = k.astype(np.int64)  # s >= 0, so truncation is floor
+        idx = self.start[lane] + i0
+        return self.points_z[idx] + (k - i0) * self.delta_z[idx], self.unit_conj[idx]
 
     def pose(self, lane: np.ndarray, s: np.ndarray, d: np.ndarray | float = 0.0
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -294,6 +314,27 @@ class Map:
         across = -rel[j, 0] * np.sin(h) + rel[j, 1] * np.cos(h)
         s = float(np.clip((p - lt.start[lane]) * lt.spacing[lane] + along, 0.0, lt.length[lane]))
         return lane, s, float(across)
+
+    def track(self, lane: int, s_guess: float, xy: np.ndarray, heading: float
+              ) -> tuple[int, float, float]:
+        """Re-project a point that was on `lane` near arc length `s_guess` (m): a cheap local
+        step along that lane, falling back to `project` when the point has left it."""
+        lt = self.lanes
+        if lane >= 0 and 0.0 <= s_guess <= lt.length[lane]:
+            i = int(s_guess * lt.inv_spacing[lane])
+            i = min(i, int(lt.count[lane]) - 1)
+            p = lt.start[lane] + i
+            h = float(lt.point_heading[p])
+            dx = float(xy[0] - lt.points[p, 0])
+            dy = float(xy[1] - lt.points[p, 1])
+            c, sn = math.cos(h), math.sin(h)
+            along, across = dx * c + dy * sn, -dx * sn + dy * c
+            s = i * float(lt.spacing[lane]) + along
+            dh = abs((heading - h + math.pi) % (2 * math.pi) - math.pi)
+            if 0.0 <= s <= lt.length[lane] and abs(across) < lt.width[lane] / 2 and dh < 1.0:
+                return lane, s, across
+        return self.project(xy, heading, kinds=(LaneKind.DRIVING, LaneKind.BIKE,
+                                                LaneKind.PARKING))
 
     def lights_affecting(self, lane: int, xy: np.ndarray | None = None) -> list[TrafficLight]:
         """Lights controlling `lane`; with `xy` (2,), only those whose trigger volume holds it."""

@@ -321,25 +321,36 @@ class MapBuilder:
             self.walk_edges.append((na, nb, cw.id))
 
     def _corners(self, ends: list) -> None:
-        """Join the sidewalk ends of neighbouring arms around each corner."""
-        tips = []
-        for ai, (road, end, _p, _h) in enumerate(ends):
+        """Join the sidewalk ends of angularly neighbouring arms around each corner, through the
+        point where the two sidewalk lines meet (so the path keeps to the kerb side)."""
+        if not ends:
+            return
+        center = np.mean([e[2] for e in ends], axis=0)
+        arms = []
+        for road, end, p, h in ends:
             k = 1 if end == "b" else 0
-            for side in ("left", "right"):
-                if side in road.sidewalk_nodes:
-                    tips.append((ai, road.sidewalk_nodes[side][k]))
-        used = set()
-        for ai, u in tips:
-            best, best_d = -1, np.inf
-            for bi, v in tips:
-                if bi == ai:
-                    continue
-                dist = float(np.linalg.norm(self.walk_nodes[u] - self.walk_nodes[v]))
-                if dist < best_d:
-                    best, best_d = v, dist
-            if best >= 0 and best_d < 30.0 and (min(u, best), max(u, best)) not in used:
-                used.add((min(u, best), max(u, best)))
-                self.walk_edges.append((u, best, -1))
+            tips = [road.sidewalk_nodes[side][k] for side in ("left", "right")
+                    if side in road.sidewalk_nodes]
+            arms.append((float(np.arctan2(*(p - center)[::-1])), tips, float(h)))
+        arms.sort(key=lambda a: a[0])
+        for x, (th_a, tips_a, h_a) in enumerate(arms):
+            th_b, tips_b, h_b = arms[(x + 1) % len(arms)]
+            if (len(arms) < 2) or not tips_a or not tips_b:
+                continue
+            # arm a's tip on its counter-clockwise side, arm b's on its clockwise side
+            u = max(tips_a, key=lambda n: wrap_angle(self._angle(n, center) - th_a))
+            v = min(tips_b, key=lambda n: wrap_angle(self._angle(n, center) - th_b))
+            pu, pv = self.walk_nodes[u], self.walk_nodes[v]
+            m = _ray_meet(pu, h_a, pv, h_b, fallback=None)
+            if m is None or np.linalg.norm(m - pu) > 40 or np.linalg.norm(m - pv) > 40:
+                self.walk_edges.append((u, v, -1))
+            else:
+                c = self._walk_node(m)
+                self.walk_edges += [(u, c, -1), (c, v, -1)]
+
+    def _angle(self, node: int, center: np.ndarray) -> float:
+        d = self.walk_nodes[node] - center
+        return float(np.arctan2(d[1], d[0]))
 
     # ---- props ------------------------------------------------------------------------------
     def add_prop(self, kind: int, center: np.ndarray, size: tuple[float, float, float],
@@ -548,8 +559,9 @@ def _phase_of(ends: list, arm: int) -> int:
     return int(abs(np.cos(h)) < abs(np.sin(h)))
 
 
-def _ray_meet(p0: np.ndarray, h0: float, p1: np.ndarray, h1: float, fallback: np.ndarray
-              ) -> np.ndarray:
+def _ray_meet(p0: np.ndarray, h0: float, p1: np.ndarray, h1: float,
+              fallback: np.ndarray | None) -> np.ndarray | None:
+    """Where the line through p0 along h0 meets the line through p1 along h1 (else fallback)."""
     d0 = np.array([np.cos(h0), np.sin(h0)])
     d1 = np.array([np.cos(h1), np.sin(h1)])
     m = np.stack([d0, -d1], axis=1)

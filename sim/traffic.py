@@ -31,6 +31,7 @@ K = 3  # lanes of look-ahead path
 RED, YELLOW = int(LightState.RED), int(LightState.YELLOW)
 SPLIT_M = 10.0  # how far sibling connectors stay too close to ignore each other (m)
 MAX_SIBLINGS = 4
+TRUCK_MIN_LIMIT_MPS = 60 / 3.6
 FAR = 1e4
 
 
@@ -105,7 +106,7 @@ class Traffic:
         cw = [c.lanes for c in world_map.crosswalks]
         rows = np.concatenate(cw) if cw else np.zeros((0, 3))
         self.cw_lane = rows[:, 0].astype(np.int64)
-        self.cw_s = np.maximum(rows[:, 1] - 1.0, 0.0)
+        self.cw_s = np.maximum(rows[:, 1] - 0.3, 0.0)  # just past the stop line, before the stripes
         bounds = np.cumsum([0] + [len(c) for c in cw])
         self.cw_rows = [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         spawn_ok = (lt.junction < 0) & (lt.kind != LaneKind.PARKING) & (lt.length > 25) & ~(
@@ -139,16 +140,16 @@ class Traffic:
         self.lc_from = -np.ones(n, np.int64)
         self.half = np.zeros(n)
         self.half_w_margin = np.zeros(n)
-        self.heading = np.zeros(n)
-        self.xy = np.zeros((n, 2))
         self.z = np.zeros(n, complex)
+        self.xy = self.z.view(np.float64).reshape(-1, 2)
         self.unit_conj = np.ones(n, complex)
         self.n_sliding = 0
+        self._n_bikes = 0
         self._tick = 0
 
     _COLUMNS = ("id", "kind", "role", "lane", "s", "d", "v", "acc", "v_des", "length", "width",
                 "height", "path", "granted", "stopped", "wait_since", "lc_from", "half",
-                "half_w_margin", "heading", "xy", "z", "unit_conj")
+                "half_w_margin", "z", "unit_conj")
 
     def __len__(self) -> int:
         return len(self.id)
@@ -157,10 +158,13 @@ class Traffic:
         for k in self._COLUMNS:
             setattr(self, k, getattr(self, k)[mask])
         self.n_sliding = int(np.count_nonzero(self.d))
+        self._n_bikes = int(np.count_nonzero(self.kind == ActorKind.BICYCLE))
+        self.xy = self.z.view(np.float64).reshape(-1, 2)
 
     def _append(self, cols: dict) -> None:
         for k in self._COLUMNS:
             setattr(self, k, np.concatenate([getattr(self, k), cols[k]]))
+        self._keep(slice(None))
 
     def remove(self, ids: np.ndarray) -> None:
         """Despawn actors by id."""
@@ -207,7 +211,9 @@ class Traffic:
         lane = self.spawn_lane[idx]
         bike_lane = self.lt.kind[lane] == LaneKind.BIKE
         kind = np.where(bike_lane, ActorKind.BICYCLE, ActorKind.VEHICLE)
-        truck = (~bike_lane) & (self.rng.random(m) < self.cfg.truck_share)
+        # trucks keep to fast roads: their swept path does not fit tight town corners
+        truck = (~bike_lane) & (self.rng.random(m) < self.cfg.truck_share) & (
+            self.lt.speed_limit[lane] >= TRUCK_MIN_LIMIT_MPS)
         length = np.where(bike_lane, 1.8, np.where(truck, 8.0, self.rng.uniform(4.2, 5.0, m)))
         width = np.where(bike_lane, 0.7, np.where(truck, 2.5, self.rng.uniform(1.8, 2.0, m)))
         height = np.where(bike_lane, 1.7, np.where(truck, 3.4, self.rng.uniform(1.4, 1.7, m)))
@@ -221,8 +227,8 @@ class Traffic:
                     length=length, width=width, height=height, path=np.full((m, K), self.pad, np.int64),
                     granted=np.zeros(m, bool), stopped=np.zeros(m, bool),
                     wait_since=np.full(m, np.inf), lc_from=-np.ones(m, np.int64),
-                    half=length / 2, half_w_margin=width / 2 + 0.4, heading=np.zeros(m),
-                    xy=np.zeros((m, 2)), z=np.zeros(m, complex), unit_conj=np.ones(m, complex))
+                    half=length / 2, half_w_margin=width / 2 + 0.4, z=np.zeros(m, complex),
+                    unit_conj=np.ones(m, complex))
         cols["path"][:, 0] = lane
         for r in range(m):
             self._extend(cols["path"][r], int(cols["kind"][r]))
@@ -483,16 +489,29 @@ class Traffic:
                 self.n_sliding += 1
 
     def _update_pose(self) -> None:
-        """Positions and headings from (lane, s, d); cyclists on car lanes keep to the kerb."""
+        """Positions and headings from (lane, s, d); cyclists on car lanes keep to the kerb.
+        Positions are kept as complex x + iy (`z`), `xy` is a (T, 2) float view of it."""
         lt = self.lt
-        d = self.d
-        if (self.kind == ActorKind.BICYCLE).any():
-            d = d + np.where((self.kind == ActorKind.BICYCLE) & (
+        z, uc = lt.pose_complex(self.lane, self.s)
+        d = self.d if self.n_sliding else None
+        if self.n_bikes:
+            edge = np.where((self.kind == ActorKind.BICYCLE) & (
                 lt.kind[self.lane] == LaneKind.DRIVING), lt.width[self.lane] / 2 - 0.8, 0.0)
-        self.xy, h = lt.pose(self.lane, self.s, d)
+            d = edge if d is None else d + edge
+        if d is not None:
+            z = z + d * 1j * np.conj(uc)  # the right-hand normal of heading h is i * exp(ih)
         if self.n_sliding:
             slide = np.where(self.d != 0.0, -np.sign(self.d) * self.cfg.lat_speed_mps, 0.0)
-            h = h + np.arctan2(slide, np.maximum(self.v, 1.0))
-        self.heading = h
-        self.z = self.xy[:, 0] + 1j * self.xy[:, 1]
-        self.unit_conj = np.exp(-1j * h)
+            uc = uc * np.exp(-1j * np.arctan2(slide, np.maximum(self.v, 1.0)))
+        self.z = z
+        self.unit_conj = uc
+        self.xy = z.view(np.float64).reshape(-1, 2)
+
+    @property
+    def heading(self) -> np.ndarray:
+        """(T,) rad."""
+        return -np.angle(self.unit_conj)
+
+    @property
+    def n_bikes(self) -> int:
+        return self._n_bikes

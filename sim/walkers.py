@@ -36,7 +36,9 @@ from sim.types import ActorKind, Controller, LightState
 RAMP_M = 1.25  # distance from a node over which the lateral offset fades in, m
 LATERAL_M = 0.4  # largest own lateral offset from the path, m
 MIN_APPROACH_M = 8.0  # unsignalized crossing: a vehicle this close and heading in blocks, m
-POLY_MARGIN_M = 1.0  # a vehicle centre this close to a crosswalk polygon counts as on it, m
+# a vehicle centre this close to a crosswalk polygon counts as on it, m: along the road (a car
+# waiting at the stop line, 0.5 m before the stripes, stays clear of it) and across it
+POLY_MARGIN_M = (2.5, 1.0)
 SPAWN_MIN_M = 20.0  # maintain(): spawn at least this far from the centre when possible, m
 
 
@@ -144,7 +146,7 @@ class Walkers:
                 d = corner - poly[0]
                 ln = float(np.linalg.norm(d))
                 self._cw_axes[c, k] = d / max(ln, 1e-9)
-                self._cw_half[c, k] = ln / 2 + POLY_MARGIN_M
+                self._cw_half[c, k] = ln / 2 + POLY_MARGIN_M[k]
             self._cw_reach2[c] = float(np.sum(self._cw_half[c] ** 2))
             rows = {int(r[0]) for r in np.asarray(cw.lanes).reshape(-1, 3)}
             lights.append(sorted({int(light[i]) for i in rows if light[i] >= 0}))
@@ -389,28 +391,32 @@ class Walkers:
             c = cws[sig]
             red = light_state[self._cw_lights[c]] == _RED  # (k, K)
             ok[sig] = (red | self._cw_pad[c]).all(axis=1)
-        uns = ~sig
-        if len(veh_xy) and uns.any():
-            c = cws[uns]
-            cx = self._cw_center[c]
-            dx = cx[:, 0:1] - veh_xy[:, 0]  # (k, N) vehicle -> crosswalk centre
-            dy = cx[:, 1:2] - veh_xy[:, 1]
-            d2 = dx * dx
-            d2 += dy * dy
-            reach2 = veh_speed * self.config.gap_time_s
-            np.maximum(reach2, MIN_APPROACH_M, out=reach2)
-            reach2 *= reach2
+        if not len(veh_xy):
+            return ok
+        # nobody steps onto stripes a vehicle body stands on (a queue can spill over them)
+        cx = self._cw_center[cws]
+        dx = cx[:, 0:1] - veh_xy[:, 0]  # (k, N) vehicle -> crosswalk centre
+        dy = cx[:, 1:2] - veh_xy[:, 1]
+        d2 = dx * dx
+        d2 += dy * dy
+        near = d2 <= self._cw_reach2[cws][:, None]
+        if near.any():
+            ax = self._cw_axes[cws]  # (k, 2, 2)
+            half = self._cw_half[cws]
+            a0 = np.abs(dx * ax[:, 0, 0:1] + dy * ax[:, 0, 1:2]) <= half[:, 0:1]
+            a1 = np.abs(dx * ax[:, 1, 0:1] + dy * ax[:, 1, 1:2]) <= half[:, 1:2]
+            ok &= ~(near & a0 & a1).any(axis=1)
+        if ok.any():
+            # vehicles heading for the crosswalk that would arrive within gap_time_s: at a
+            # signal only moving ones (a red light holds the rest; one still clearing the
+            # junction after its yellow is moving), elsewhere also any within MIN_APPROACH_M
+            reach = veh_speed * self.config.gap_time_s
+            reach2 = np.where(sig[:, None] & ok[:, None],
+                              np.where(veh_speed > 1.0, reach * reach, 0.0),
+                              np.maximum(reach, MIN_APPROACH_M) ** 2)
             proj = dx * np.cos(veh_heading)
             proj += dy * np.sin(veh_heading)
-            blocked = ((proj > 0) & (d2 < reach2)).any(axis=1)
-            near = d2 <= self._cw_reach2[c][:, None]
-            if near.any():  # a vehicle centre may be on the (grown) polygon
-                ax = self._cw_axes[c]  # (k, 2, 2)
-                half = self._cw_half[c]
-                a0 = np.abs(dx * ax[:, 0, 0:1] + dy * ax[:, 0, 1:2]) <= half[:, 0:1]
-                a1 = np.abs(dx * ax[:, 1, 0:1] + dy * ax[:, 1, 1:2]) <= half[:, 1:2]
-                blocked |= (near & a0 & a1).any(axis=1)
-            ok[uns] = ~blocked
+            ok &= ~((proj > 0) & (d2 < reach2)).any(axis=1)
         return ok
 
     # ---- stepping ------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ from functools import lru_cache
 import numpy as np
 
 from sim.actors import ActorTable, IdSource
-from sim.collisions import CollisionDetector, CollisionEvent, free_rows
+from sim.collisions import CollisionDetector, CollisionEvent
 from sim.config import DT, WorldConfig
 from sim.ego import EgoState, ego_step
 from sim.map import Map
@@ -62,6 +62,7 @@ class World:
         self.signals.forced[:] = -1
         self.events: list[CollisionEvent] = []
         self.collisions.contacts = set()
+        self.ego_lane, self.ego_s = -1, 0.0
         self._project_ego()
         self.light_state = self.signals.state(self.t)
         c = self.config
@@ -69,7 +70,8 @@ class World:
         self.traffic.spawn(c.vehicles_count, self.ego.xy, c.traffic_radius_m, 12.0, ego_box)
         self.walkers.spawn(c.pedestrians_count, self.ego.xy, c.traffic_radius_m)
         self._table: ActorTable | None = None
-        self.collisions.detect(self.actors(), self.t, free_rows(self.actors()))
+        self._walker_size = np.zeros(0)
+        self.events = self._collide()
 
     # ---- stepping ---------------------------------------------------------------------------
     def step(self, throttle: float, steer: float, brake: float) -> list[CollisionEvent]:
@@ -81,30 +83,44 @@ class World:
         self.ego = ego_step(self.config.ego, self.ego, throttle, steer, brake, dt)
         self._project_ego()
         self.scripted.step(dt, t)
-        tr = self.traffic
-        veh_xy = np.vstack([tr.xy, self.ego.xy[None]])
-        veh_h = np.append(tr.heading, self.ego.heading)
-        veh_v = np.append(tr.v, self.ego.speed)
-        self.walkers.step(dt, self.light_state, veh_xy, veh_h, veh_v)
-        tr.step(dt, t, lane_light, self._external(),
-                np.flatnonzero(self.walkers.crosswalk_busy()))
+        tr, wk, sc, e = self.traffic, self.walkers, self.scripted, self.ego
+        wk.step(dt, self.light_state, np.vstack([tr.xy, e.xy[None]]),
+                np.append(tr.heading, e.heading), np.append(tr.v, e.speed))
+        tr.step(dt, t, lane_light, self._external(), np.flatnonzero(wk.crosswalk_busy()))
         self.steps += 1
         self.t = self.steps * dt
         if self.steps % MAINTAIN_EVERY == 0:
             c = self.config
-            others = np.vstack([self.ego.xy[None], self.scripted.xy])
-            tr.maintain(self.ego.xy, c.vehicles_count, c.traffic_radius_m, c.spawn_min_dist_m,
+            others = np.vstack([e.xy[None], sc.xy])
+            tr.maintain(e.xy, c.vehicles_count, c.traffic_radius_m, c.spawn_min_dist_m,
                         (others, np.zeros(len(others))))
-            self.walkers.maintain(self.ego.xy, c.pedestrians_count, c.traffic_radius_m)
+            wk.maintain(e.xy, c.pedestrians_count, c.traffic_radius_m)
         self._table = None
-        table = self.actors()
-        self.events = self.collisions.detect(table, self.t, free_rows(table))
+        self.events = self._collide()
         return self.events
 
+    def _collide(self) -> list[CollisionEvent]:
+        """Collision events of this step over every actor; only the pose columns are joined
+        here, the full table is built only when something touches."""
+        tr, wk, sc, e, c = self.traffic, self.walkers, self.scripted, self.ego, self.config.ego
+        nw = len(wk.id)
+        if len(self._walker_size) != nw:
+            self._walker_size = np.full(nw, 0.5)
+        ids = np.concatenate([[0], tr.id, wk.id, sc.id])
+        xy = np.concatenate([e.xy[None], tr.xy, wk.xy, sc.xy])
+        heading = np.concatenate([[e.heading], tr.heading, wk.heading, sc.heading])
+        length = np.concatenate([[c.length_m], tr.length, self._walker_size, sc.size[:, 0]])
+        width = np.concatenate([[c.width_m], tr.width, self._walker_size, sc.size[:, 1]])
+        is_walker = np.zeros(len(xy), bool)
+        is_walker[1 + len(tr): 1 + len(tr) + nw] = True
+        free = np.concatenate([[0], np.arange(len(xy) - len(sc), len(xy))])
+        return self.collisions.detect(ids, xy, heading, length, width, is_walker, free, self.t,
+                                      self.actors)
+
     def _project_ego(self) -> None:
-        lane, s, d = self.map.project(self.ego.xy, self.ego.heading,
-                                      kinds=(LaneKind.DRIVING, LaneKind.BIKE, LaneKind.PARKING))
-        self.ego_lane, self.ego_s, self.ego_d = lane, s, d
+        e = self.ego
+        self.ego_lane, self.ego_s, self.ego_d = self.map.track(
+            self.ego_lane, self.ego_s + e.speed * self.dt, e.xy, e.heading)
 
     def _external(self) -> dict:
         """What traffic must not drive into but does not move: the ego (on its lane, and as a
