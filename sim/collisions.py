@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
@@ -57,7 +58,30 @@ class CollisionDetector:
             shape.prop_index = i
             self.space.add(shape)
         self._shapes: dict[int, tuple[pymunk.Body, pymunk.Shape]] = {}
+        self._clearance_map(world_map)
         self.contacts: set[tuple[int, int]] = set()
+
+    def _clearance_map(self, world_map: Map) -> None:
+        """Distance (m) from each 0.5 m cell to the nearest prop, so that an actor far from
+        every prop skips the pymunk query (a distance transform of the rasterised props)."""
+        self.cell = 0.5
+        lo, hi = world_map.bounds
+        self.origin = lo
+        w, h = np.ceil((hi - lo) / self.cell).astype(int) + 1
+        mask = np.full((h, w), 255, np.uint8)
+        props = world_map.props
+        if len(props):
+            corners = box_corners(props.center, props.yaw, props.size[:, 0], props.size[:, 1])
+            px = np.round((corners - lo) / self.cell).astype(np.int32)
+            cv2.fillPoly(mask, list(px), 0)
+        self.clearance = cv2.distanceTransform(mask, cv2.DIST_L2, 5) * self.cell - self.cell
+
+    def clear_of_props(self, xy: np.ndarray, radius_m: float) -> bool:
+        """Whether a disc of `radius_m` at `xy` (2,) surely touches no prop."""
+        j, i = int((xy[0] - self.origin[0]) / self.cell), int((xy[1] - self.origin[1]) / self.cell)
+        if not (0 <= i < self.clearance.shape[0] and 0 <= j < self.clearance.shape[1]):
+            return True
+        return bool(self.clearance[i, j] > radius_m)
 
     def _shape(self, aid: int, is_walker: bool, xy: np.ndarray, heading: float, length: float,
                width: float) -> pymunk.Shape:
@@ -112,6 +136,8 @@ class CollisionDetector:
                     if p is not None:
                         hits.append((i, j, p))
         for r in free_rows.tolist():
+            if self.clear_of_props(xy[r], 0.5 * float(np.hypot(length[r], width[r]))):
+                continue
             sh = shape(r)
             for hit in self.space.shape_query(sh):
                 pts = hit.contact_point_set.points

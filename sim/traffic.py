@@ -89,6 +89,10 @@ class Traffic:
         self.has_hold = ~np.isnan(lt.hold_s)
         # arrays over lanes padded with one "no lane" entry (index L) that paths use as filler
         self.pad = L
+        # cyclists on car lanes ride this far right of the lane centre (m)
+        self.bike_edge = np.where(lt.kind == LaneKind.DRIVING, lt.width / 2 - 0.8, 0.0)
+        self.is_conn_pad = np.append(self.is_conn, False)
+        self._sentinel = np.array([[L], [np.inf], [0.0], [0.0]])
         # siblings[i]: the other connectors leaving the entry lane of connector i (-1 padded)
         self.siblings = -np.ones((L, MAX_SIBLINGS), np.int64)
         for i in np.flatnonzero(self.is_conn):
@@ -105,8 +109,9 @@ class Traffic:
         self.wall_s = np.append(np.where(self.must_merge, lt.length, FAR), FAR)
         cw = [c.lanes for c in world_map.crosswalks]
         rows = np.concatenate(cw) if cw else np.zeros((0, 3))
-        self.cw_lane = rows[:, 0].astype(np.int64)
-        self.cw_s = np.maximum(rows[:, 1] - 0.3, 0.0)  # just past the stop line, before the stripes
+        # a busy crosswalk is a standing obstacle just past the stop line, before the stripes
+        cw_s = np.maximum(rows[:, 1] - 0.3, 0.0)
+        self.cw_occ = np.stack((rows[:, 0], cw_s, np.zeros(len(rows)), np.zeros(len(rows))))
         bounds = np.cumsum([0] + [len(c) for c in cw])
         self.cw_rows = [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         spawn_ok = (lt.junction < 0) & (lt.kind != LaneKind.PARKING) & (lt.length > 25) & ~(
@@ -142,6 +147,8 @@ class Traffic:
         self.half_w_margin = np.zeros(n)
         self.z = np.zeros(n, complex)
         self.xy = self.z.view(np.float64).reshape(-1, 2)
+        self.heading = np.zeros(n)
+        self.is_bike = np.zeros(n, bool)
         self.unit_conj = np.ones(n, complex)
         self.n_sliding = 0
         self._n_bikes = 0
@@ -149,7 +156,7 @@ class Traffic:
 
     _COLUMNS = ("id", "kind", "role", "lane", "s", "d", "v", "acc", "v_des", "length", "width",
                 "height", "path", "granted", "stopped", "wait_since", "lc_from", "half",
-                "half_w_margin", "z", "unit_conj")
+                "half_w_margin", "z", "unit_conj", "heading")
 
     def __len__(self) -> int:
         return len(self.id)
@@ -158,7 +165,8 @@ class Traffic:
         for k in self._COLUMNS:
             setattr(self, k, getattr(self, k)[mask])
         self.n_sliding = int(np.count_nonzero(self.d))
-        self._n_bikes = int(np.count_nonzero(self.kind == ActorKind.BICYCLE))
+        self.is_bike = self.kind == ActorKind.BICYCLE
+        self._n_bikes = int(np.count_nonzero(self.is_bike))
         self.xy = self.z.view(np.float64).reshape(-1, 2)
 
     def _append(self, cols: dict) -> None:
@@ -228,7 +236,7 @@ class Traffic:
                     granted=np.zeros(m, bool), stopped=np.zeros(m, bool),
                     wait_since=np.full(m, np.inf), lc_from=-np.ones(m, np.int64),
                     half=length / 2, half_w_margin=width / 2 + 0.4, z=np.zeros(m, complex),
-                    unit_conj=np.ones(m, complex))
+                    unit_conj=np.ones(m, complex), heading=np.zeros(m))
         cols["path"][:, 0] = lane
         for r in range(m):
             self._extend(cols["path"][r], int(cols["kind"][r]))
@@ -282,33 +290,41 @@ class Traffic:
         half, lane0, s0, v = self.half, self.lane, self.s, self.v
         to_end = lt.length[lane0] - s0
         # ---- occupancy: every lane-bound thing sorted by (lane, s) ----
-        parts = [(lane0, s0, half, v)]
+        # rows: lane, s, half length, speed; columns: occupants
+        own = np.stack((lane0.astype(np.float64), s0, half, v))
+        parts = [own, self._sentinel]
         if self.n_sliding:
             g = np.flatnonzero(self.lc_from >= 0)
-            parts.append((self.lc_from[g], s0[g], half[g], v[g]))
+            ghost = own[:, g]
+            ghost[0] = self.lc_from[g]
+            parts.append(ghost)
         if len(ext["lane"]):
-            parts.append((ext["lane"], ext["s"], ext["half"], ext["v"]))
+            parts.append(np.stack((ext["lane"].astype(np.float64), ext["s"], ext["half"],
+                                   ext["v"])))
         if len(busy_crosswalks):
-            rows = np.concatenate([self.cw_rows[c] for c in busy_crosswalks])
-            z = np.zeros(len(rows))
-            parts.append((self.cw_lane[rows], self.cw_s[rows], z, z))
-        occ_lane, occ_s, occ_half, occ_v = (np.concatenate(c) for c in zip(*parts, strict=True))
+            parts.append(self.cw_occ[:, np.concatenate([self.cw_rows[c] for c in
+                                                        busy_crosswalks])])
+        occ = np.concatenate(parts, axis=1)
         # near the start of a connector an occupant also blocks the connectors that leave the
         # same entry lane: the paths have not yet diverged
-        near = np.flatnonzero(self.is_conn[occ_lane] & (occ_s < SPLIT_M))
+        lane_i = occ[0].astype(np.int64)
+        near = np.flatnonzero(self.is_conn_pad[lane_i] & (occ[1] < SPLIT_M))
         if len(near):
-            sib = self.siblings[occ_lane[near]]
+            sib = self.siblings[lane_i[near]]
             r, k = np.nonzero(sib >= 0)
-            src = near[r]
-            occ_lane = np.append(occ_lane, sib[r, k])
-            occ_s, occ_half, occ_v = (np.append(x, x[src]) for x in (occ_s, occ_half, occ_v))
-        order = np.argsort(occ_lane * FAR + occ_s, kind="stable")
-        s_lane = np.append(occ_lane[order], self.pad)  # sentinel: nothing after the last
-        s_rear = (occ_s - occ_half)[order]
-        s_v = occ_v[order]
+            ghost = occ[:, near[r]]
+            ghost[0] = sib[r, k]
+            occ = np.concatenate([occ, ghost], axis=1)
+            lane_i = occ[0].astype(np.int64)
+        order = np.argsort(occ[0] * FAR + occ[1], kind="stable")
+        srt = occ[:, order]
+        s_lane = lane_i[order]  # the sentinel (lane L, s infinite) sorts last
+        s_rear = srt[1] - srt[2]
+        s_v = srt[3]
+        occ_lane, occ_s = lane_i, occ[1]
         # first occupant per lane (merge lanes end in a wall; index L pads paths)
-        head = np.flatnonzero(s_lane[1:-1] != s_lane[:-2]) + 1
-        head = np.concatenate([[0], head])
+        head = np.flatnonzero(s_lane[1:] != s_lane[:-1]) + 1
+        head = np.concatenate([[0], head[:-1]])  # drop the sentinel's own head
         first_rear = self.wall_s.copy()
         first_v = np.zeros(self.pad + 1)
         hl = s_lane[head]
@@ -367,7 +383,7 @@ class Traffic:
         ask &= gap >= hold_gap - 0.5  # first in line
         ask_rows = np.flatnonzero(ask)
         if len(ask_rows):
-            self._grant(ask_rows, occ_lane, occ_s, first_rear)
+            self._grant(ask_rows, occ_lane, first_rear)
         hold = entering & ~self.granted & (hold_gap < gap)
         gap = np.where(hold, hold_gap, gap)
         v_lead = np.where(hold, 0.0, v_lead)
@@ -397,28 +413,31 @@ class Traffic:
             self._lane_changes(gap, v_lead, s_lane, s_rear, occ_s[order])
         self._update_pose()
 
-    def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, occ_s: np.ndarray,
-               first_rear: np.ndarray) -> None:
-        """Give junction passage to requesters whose movement is clear, best rank first."""
+    def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, first_rear: np.ndarray) -> None:
+        """Give junction passage to requesters whose movement is clear, best rank first.
+
+        Clear: no conflicting connector holds an occupant or a grant, and the exit lane has room
+        for the vehicle. Requesters are served by priority, then by how long they waited; each
+        grant blocks the later requesters it conflicts with.
+        """
         lt = self.lt
         conn = self.path[ask, 1]
-        exit_lane = self.path[ask, 2]
-        prio = lt.priority[conn]
-        order = np.lexsort((self.wait_since[ask], -prio))
-        taken = np.zeros(self.n_lanes + 1, bool)
-        on_conn = lt.junction[occ_lane] >= 0
-        taken[occ_lane[on_conn]] = True
+        taken = np.zeros(self.pad + 1, bool)
+        taken[occ_lane[self.is_conn_pad[occ_lane]]] = True
         taken[self.path[self.granted, 1]] = True
-        for r in order:
-            i = ask[r]
+        free = ~(lt.conflict[conn] & taken[:-1]).any(axis=1)
+        free &= first_rear[self.path[ask, 2]] >= self.length[ask] + 3.0
+        if not free.any():
+            return
+        ask, conn = ask[free], conn[free]
+        order = np.lexsort((self.wait_since[ask], -lt.priority[conn]))
+        granted: list[int] = []
+        for r in order.tolist():
             c = conn[r]
-            if lt.conflict[c][taken[:-1]].any():
+            if granted and lt.conflict[c, granted].any():
                 continue
-            ex = exit_lane[r]
-            if first_rear[ex] < self.length[i] + 3.0:
-                continue
-            self.granted[i] = True
-            taken[c] = True
+            self.granted[ask[r]] = True
+            granted.append(c)
 
     def _advance(self, rows: np.ndarray) -> None:
         """Move actors past their lane end onto the next path lane, or despawn at dead ends."""
@@ -461,7 +480,7 @@ class Traffic:
             return
         lane, forced = lane[rows], forced[rows]
         s, half, v = self.s[rows], self.half[rows], self.v[rows]
-        key = s_lane[:-1] * FAR + s_s
+        key = s_lane * FAR + s_s
         for side in (lt.left, lt.right):
             target = side[lane]
             tc = np.maximum(target, 0)
@@ -494,9 +513,8 @@ class Traffic:
         lt = self.lt
         z, uc = lt.pose_complex(self.lane, self.s)
         d = self.d if self.n_sliding else None
-        if self.n_bikes:
-            edge = np.where((self.kind == ActorKind.BICYCLE) & (
-                lt.kind[self.lane] == LaneKind.DRIVING), lt.width[self.lane] / 2 - 0.8, 0.0)
+        if self._n_bikes:
+            edge = self.is_bike * self.bike_edge[self.lane]
             d = edge if d is None else d + edge
         if d is not None:
             z = z + d * 1j * np.conj(uc)  # the right-hand normal of heading h is i * exp(ih)
@@ -506,12 +524,4 @@ class Traffic:
         self.z = z
         self.unit_conj = uc
         self.xy = z.view(np.float64).reshape(-1, 2)
-
-    @property
-    def heading(self) -> np.ndarray:
-        """(T,) rad."""
-        return -np.angle(self.unit_conj)
-
-    @property
-    def n_bikes(self) -> int:
-        return self._n_bikes
+        self.heading = -np.angle(uc)

@@ -18,7 +18,7 @@ from sim.scripted import Scripted
 from sim.signals import Signals
 from sim.traffic import Traffic
 from sim.types import ActorKind, Controller, LaneKind
-from sim.walkers import Walkers
+from sim.walkers import CROSS, Walkers
 
 MAINTAIN_EVERY = 20  # steps between spawn / despawn passes (1 s)
 
@@ -124,17 +124,20 @@ class World:
 
     def _external(self) -> dict:
         """What traffic must not drive into but does not move: the ego (on its lane, and as a
-        free obstacle wherever it is), scripted actors and pedestrians (free obstacles)."""
+        free obstacle wherever it is), scripted actors and pedestrians off the sidewalks
+        (free obstacles)."""
         e, w, sc = self.ego, self.walkers, self.scripted
         on_lane = self.ego_lane >= 0 and abs(self.ego_d) < 2.5
-        free_xy = np.vstack([e.xy[None], sc.xy, w.xy])
+        road = np.flatnonzero(w.mode >= CROSS)  # crossing or scripted walkers
+        z = np.concatenate([[complex(e.x, e.y)], sc.xy[:, 0] + 1j * sc.xy[:, 1],
+                            w.xy[road, 0] + 1j * w.xy[road, 1]])
         return {
             "lane": np.array([self.ego_lane] if on_lane else [], np.int64),
             "s": np.array([self.ego_s] if on_lane else []),
             "v": np.array([e.speed] if on_lane else []),
             "half": self._ego_half if on_lane else self._empty,
-            "z": free_xy[:, 0] + 1j * free_xy[:, 1],
-            "r_free": np.concatenate([self._ego_r, sc.size[:, 1] / 2, np.full(len(w.xy), 0.3)]),
+            "z": z,
+            "r_free": np.concatenate([self._ego_r, sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
         }
 
     # ---- views ------------------------------------------------------------------------------
