@@ -15,16 +15,16 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import time  # noqa: E402
+import argparse
+import json
+import time
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from sim.config import WorldConfig  # noqa: E402
-from sim.follower import RouteFollower  # noqa: E402
-from sim.route import random_route  # noqa: E402
-from sim.world import World  # noqa: E402
+from sim.config import WorldConfig
+from sim.follower import RouteFollower
+from sim.route import random_route
+from sim.world import World
 
 
 def scene_step_time(vehicles: int, pedestrians: int, steps: int, map_params: dict | None = None,

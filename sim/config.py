@@ -29,8 +29,8 @@ class WorldConfig:
     pedestrians_count: int = 20
     traffic_radius_m: float = 160.0
     spawn_min_dist_m: float = 40.0
-    traffic: TrafficConfig = TrafficConfig()
-    ego: EgoConfig = EgoConfig()
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    ego: EgoConfig = field(default_factory=EgoConfig)
 
     def __post_init__(self):
         for key in ("vehicles_count", "pedestrians_count"):

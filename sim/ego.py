@@ -73,5 +73,5 @@ def ego_step(cfg: EgoConfig, st: EgoState, throttle: float, steer: float, brake:
     x = st.x + v_mid * np.cos(h_mid + beta) * dt
     y = st.y + v_mid * np.sin(h_mid + beta) * dt
     heading = (st.heading + yaw_rate * dt + np.pi) % (2 * np.pi) - np.pi
-    return EgoState(float(x), float(y), float(heading), float(v_new), float((v_new - st.speed) / dt),
-                    float(yaw_rate))
+    return EgoState(float(x), float(y), float(heading), float(v_new),
+                    float((v_new - st.speed) / dt), float(yaw_rate))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -45,7 +46,7 @@ ENV_KEYS = {
 class TownEnv(AbstractEnv):
     """Drive the ego along a route through a town with traffic, signals and pedestrians."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     @classmethod
     def default_config(cls) -> dict:

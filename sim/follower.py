@@ -46,7 +46,7 @@ class RouteFollower:
         d = np.sum((pts[lo:hi] - ego_xy) ** 2, axis=1)
         self.i = lo + int(np.argmin(d))
         look = self.cfg.lookahead_min_m + ego_speed * self.cfg.lookahead_s
-        j = min(self.i + int(round(look)), len(pts) - 1)
+        j = min(self.i + round(look), len(pts) - 1)
         dx, dy = pts[j] - ego_xy
         c, s = math.cos(ego_heading), math.sin(ego_heading)
         lx, ly = dx * c + dy * s, -dx * s + dy * c

@@ -53,11 +53,11 @@ def offset(points: np.ndarray, lateral_m: float) -> np.ndarray:
     return points + lateral_m * lateral(h)
 
 
-def bezier(p0: np.ndarray, h0: float, p1: np.ndarray, h1: float, spacing: float = 1.0) -> np.ndarray:
-    """Cubic Bezier from p0 leaving at heading h0 to p1 arriving at heading h1, resampled (M, 2).
-
-    Control points sit at a third of the chord... scaled by the turn so quarter turns are near
-    circular arcs (0.55 of the chord projected on each heading).
+def bezier(p0: np.ndarray, h0: float, p1: np.ndarray, h1: float, spacing: float = 1.0
+           ) -> np.ndarray:
+    """Cubic Bezier from p0 (2,) m leaving at heading h0 rad to p1 arriving at heading h1,
+    resampled at `spacing` m: (M, 2). The control points sit a third of the chord out along
+    each heading, more for sharper turns, so quarter turns come out close to circular arcs.
     """
     p0 = np.asarray(p0, float)
     p1 = np.asarray(p1, float)

@@ -5,13 +5,23 @@ packs everything into an immutable `sim.map.Map` with a matching highway-env `Ro
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 from highway_env.road.lane import LineType, PolyLaneFixedWidth, StraightLane
 from highway_env.road.road import RoadNetwork
 
-from sim.geometry import bezier, boxes_overlap, headings, lateral, offset, polyline_length, resample, wrap_angle
+from sim.geometry import (
+    bezier,
+    boxes_overlap,
+    headings,
+    lateral,
+    offset,
+    polyline_length,
+    resample,
+    wrap_angle,
+)
 from sim.map import (
     Crosswalk,
     Junction,
@@ -125,7 +135,8 @@ class MapBuilder:
             self.lanes[b].pred.append(a)
 
     def add_road(self, centerline: np.ndarray, lanes_fwd: int, lanes_bwd: int,
-                 speed_mps: float, lane_width: float = 3.5, bike: tuple[bool, bool] = (False, False),
+                 speed_mps: float, lane_width: float = 3.5,
+                 bike: tuple[bool, bool] = (False, False),
                  parking: tuple[bool, bool] = (False, False), sidewalks: bool = True,
                  name: str = "") -> RoadHandle:
         """A two-way (or one-way) road along `centerline` (K, 2) with lanes on both sides.
@@ -158,7 +169,7 @@ class MapBuilder:
                 ids.append(self.add_lane(offset(base, lat + w / 2), w, speed_mps, kind, road_id,
                                          nodes=nodes, line_types=(left, right)))
                 lat += w
-            for a, b in zip(ids, ids[1:], strict=False):
+            for a, b in itertools.pairwise(ids):
                 if self.lanes[a].kind == self.lanes[b].kind == LaneKind.DRIVING:
                     self.lanes[a].right, self.lanes[b].left = b, a
             lane_ids[side] = ids
@@ -175,7 +186,7 @@ class MapBuilder:
                 self.sidewalks.append(sw)
                 pts = resample(line, 25.0) if polyline_length(line) > 30 else line[[0, -1]]
                 nodes = [self._walk_node(p) for p in pts]
-                for u, v in zip(nodes, nodes[1:], strict=False):
+                for u, v in itertools.pairwise(nodes):
                     self.walk_edges.append((u, v, -1))
                 key = "right" if sign > 0 else "left"
                 handle.sidewalk_nodes[key] = [nodes[0], nodes[-1]]
@@ -304,8 +315,8 @@ class MapBuilder:
             left = -sgn * road.half_width_bwd
             lo, hi = min(left, right), max(left, right)
             mid = p - d * CROSSWALK_M / 2
-            poly = np.stack([mid - d * CROSSWALK_M / 2 + lat * lo, mid + d * CROSSWALK_M / 2 + lat * lo,
-                             mid + d * CROSSWALK_M / 2 + lat * hi, mid - d * CROSSWALK_M / 2 + lat * hi])
+            a, b = mid - d * CROSSWALK_M / 2, mid + d * CROSSWALK_M / 2
+            poly = np.stack([a + lat * lo, b + lat * lo, b + lat * hi, a + lat * hi])
             rows = []
             for lane in road.incoming(end):
                 L = polyline_length(self.lanes[lane].polyline)

@@ -19,6 +19,7 @@ Python loops run only over the few actors that cross into a new lane or ask for 
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,7 +114,7 @@ class Traffic:
         cw_s = np.maximum(rows[:, 1] - 0.3, 0.0)
         self.cw_occ = np.stack((rows[:, 0], cw_s, np.zeros(len(rows)), np.zeros(len(rows))))
         bounds = np.cumsum([0] + [len(c) for c in cw])
-        self.cw_rows = [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        self.cw_rows = [np.arange(a, b) for a, b in itertools.pairwise(bounds)]
         spawn_ok = (lt.junction < 0) & (lt.kind != LaneKind.PARKING) & (lt.length > 25) & ~(
             self.must_merge)
         pts_lane = np.repeat(np.arange(L), lt.count)
@@ -232,7 +233,8 @@ class Traffic:
         cols = dict(id=ids, kind=kind.astype(np.int64), role=np.where(truck, 3, 0),
                     lane=lane, s=self.spawn_s[idx], d=np.zeros(m), v=0.7 * np.minimum(
                         v_des, self.lane_vmax[lane]), acc=np.zeros(m), v_des=v_des,
-                    length=length, width=width, height=height, path=np.full((m, K), self.pad, np.int64),
+                    length=length, width=width, height=height,
+                    path=np.full((m, K), self.pad, np.int64),
                     granted=np.zeros(m, bool), stopped=np.zeros(m, bool),
                     wait_since=np.full(m, np.inf), lc_from=-np.ones(m, np.int64),
                     half=length / 2, half_w_margin=width / 2 + 0.4, z=np.zeros(m, complex),

@@ -17,7 +17,7 @@ from sim.maps import build_map
 from sim.scripted import Scripted
 from sim.signals import Signals
 from sim.traffic import Traffic
-from sim.types import ActorKind, Controller, LaneKind
+from sim.types import ActorKind, Controller
 from sim.walkers import CROSS, Walkers
 
 MAINTAIN_EVERY = 20  # steps between spawn / despawn passes (1 s)
@@ -36,7 +36,8 @@ def get_map(config: WorldConfig) -> Map:
 class World:
     """One episode of the simulation. Build it, `reset`, then `step` with controls."""
 
-    def __init__(self, config: WorldConfig = WorldConfig()):
+    def __init__(self, config: WorldConfig | None = None):
+        config = config or WorldConfig()
         self.config = config
         self.map = get_map(config)
         self.signals = Signals(self.map)
