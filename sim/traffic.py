@@ -154,17 +154,22 @@ class Traffic:
         self.n_sliding = 0
         self._n_bikes = 0
         self._tick = 0
+        self._refresh_lanes()
 
     _COLUMNS = ("id", "kind", "role", "lane", "s", "d", "v", "acc", "v_des", "length", "width",
                 "height", "path", "granted", "stopped", "wait_since", "lc_from", "half",
                 "half_w_margin", "z", "unit_conj", "heading")
+    # per-actor copies of facts about its lane and path, refreshed when lanes change
+    _LANE_COLUMNS = ("lane_len", "wall", "hold", "entry", "stop_sign", "vcap", "len_p1",
+                     "vmax2_p1")
 
     def __len__(self) -> int:
         return len(self.id)
 
-    def _keep(self, mask: np.ndarray) -> None:
+    def _keep(self, mask: np.ndarray | slice) -> None:
         for k in self._COLUMNS:
             setattr(self, k, getattr(self, k)[mask])
+        self._refresh_lanes()
         self.n_sliding = int(np.count_nonzero(self.d))
         self.is_bike = self.kind == ActorKind.BICYCLE
         self._n_bikes = int(np.count_nonzero(self.is_bike))
@@ -174,6 +179,18 @@ class Traffic:
         for k in self._COLUMNS:
             setattr(self, k, np.concatenate([getattr(self, k), cols[k]]))
         self._keep(slice(None))
+
+    def _refresh_lanes(self) -> None:
+        """Recompute the per-actor lane columns (after spawns, despawns, lane changes)."""
+        lane, p1 = self.lane, self.path[:, 1]
+        self.lane_len = self.lt.length[lane]
+        self.wall = self.wall_s[lane]
+        self.hold = self.hold_s[lane]
+        self.entry = self.has_hold[lane] & (p1 < self.pad)
+        self.stop_sign = self.has_stop_sign[lane]
+        self.vcap = np.minimum(self.v_cap[lane], self.v_des)
+        self.len_p1 = self.len_pad[p1]
+        self.vmax2_p1 = self.vmax2_pad[p1]
 
     def remove(self, ids: np.ndarray) -> None:
         """Despawn actors by id."""
@@ -290,7 +307,7 @@ class Traffic:
             return
         cfg, lt = self.cfg, self.lt
         half, lane0, s0, v = self.half, self.lane, self.s, self.v
-        to_end = lt.length[lane0] - s0
+        to_end = self.lane_len - s0
         # ---- occupancy: every lane-bound thing sorted by (lane, s) ----
         # rows: lane, s, half length, speed; columns: occupants
         own = np.stack((lane0.astype(np.float64), s0, half, v))
@@ -339,7 +356,7 @@ class Traffic:
         same = s_lane[nxt] == lane0
         nxt_c = np.minimum(nxt, len(order) - 1)
         front = s0 + half
-        gap = np.where(same, s_rear[nxt_c], self.wall_s[lane0]) - front
+        gap = np.where(same, s_rear[nxt_c], self.wall) - front
         v_lead = np.where(same, s_v[nxt_c], 0.0)
         # while sliding across, the old lane's leader still counts
         if self.n_sliding:
@@ -355,7 +372,7 @@ class Traffic:
         # else the first occupant on the next two lanes of the path
         p1, p2 = self.path[:, 1], self.path[:, 2]
         c1 = to_end + first_rear[p1] - half
-        c2 = to_end + self.len_pad[p1] + first_rear[p2] - half
+        c2 = to_end + self.len_p1 + first_rear[p2] - half
         use = ~same & (np.minimum(c1, c2) < gap)
         gap = np.where(use, np.minimum(c1, c2), gap)
         v_lead = np.where(use, np.where(c1 <= c2, first_v[p1], first_v[p2]), v_lead)
@@ -372,14 +389,14 @@ class Traffic:
                 gap = np.where(closer, gf, gap)
                 v_lead = np.where(closer, 0.0, v_lead)
         # ---- hold points and junction grants ----
-        entering = self.has_hold[lane0] & (p1 < self.pad) & ~self.granted
-        hold_gap = self.hold_s[lane0] - front
+        entering = self.entry & ~self.granted
+        hold_gap = self.hold - front
         at_line = entering & (hold_gap < 2.5) & (v < 0.3)
         self.wait_since = np.where(at_line & ~self.stopped, t, self.wait_since)
         self.stopped |= at_line
         light = lane_light[lane0]
         may_go = (light != RED) & ((light != YELLOW) | (v * v > self.two_b * hold_gap))
-        may_go &= ~self.has_stop_sign[lane0] | self.stopped
+        may_go &= ~self.stop_sign | self.stopped
         ask = entering & may_go & (hold_gap < np.maximum(cfg.request_time_s * v,
                                                            cfg.request_min_m))
         ask &= gap >= hold_gap - 0.5  # first in line
@@ -390,9 +407,9 @@ class Traffic:
         gap = np.where(hold, hold_gap, gap)
         v_lead = np.where(hold, 0.0, v_lead)
         # ---- speed: IDM towards the leader, desired speed capped ahead of slower lanes ----
-        v0 = np.minimum(self.v_cap[lane0], np.sqrt(self.vmax2_pad[p1] + self.two_b * np.maximum(
+        v0 = np.minimum(self.vcap, np.sqrt(self.vmax2_p1 + self.two_b * np.maximum(
             to_end - half, 0.0)))
-        v0 = np.maximum(np.minimum(v0, self.v_des), 0.5)
+        v0 = np.maximum(v0, 0.5)
         s_star = cfg.min_gap_m + np.maximum(0.0, v * (cfg.headway_s + (v - v_lead) * self.idm_k))
         acc = cfg.accel_mps2 * (1 - (v / v0) ** 4 - (s_star / np.maximum(gap, 0.05)) ** 2)
         acc = np.clip(acc, -cfg.max_decel_mps2, cfg.accel_mps2)
@@ -407,9 +424,10 @@ class Traffic:
             self.lc_from = np.where(self.d == 0.0, -1, self.lc_from)
             self.n_sliding = int(np.count_nonzero(self.d))
         # ---- lane transitions, lane changes ----
-        over = np.flatnonzero(self.s > lt.length[self.lane])
+        over = np.flatnonzero(self.s > self.lane_len)
         if len(over):
             self._advance(over)
+            self._refresh_lanes()
         self._tick += 1
         if self._tick % max(1, round(cfg.lane_change_every_s / dt)) == 0 and len(self) == n:
             self._lane_changes(gap, v_lead, s_lane, s_rear, occ_s[order])
@@ -508,6 +526,7 @@ class Traffic:
                 self.path[i, 0] = new
                 self._extend(self.path[i], int(self.kind[i]))
                 self.n_sliding += 1
+        self._refresh_lanes()
 
     def _update_pose(self) -> None:
         """Positions and headings from (lane, s, d); cyclists on car lanes keep to the kerb.

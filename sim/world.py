@@ -71,7 +71,7 @@ class World:
         self.traffic.spawn(c.vehicles_count, self.ego.xy, c.traffic_radius_m, 12.0, ego_box)
         self.walkers.spawn(c.pedestrians_count, self.ego.xy, c.traffic_radius_m)
         self._table: ActorTable | None = None
-        self._walker_size = np.zeros(0)
+        self._shape_key: tuple | None = None
         self.events = self._collide()
 
     # ---- stepping ---------------------------------------------------------------------------
@@ -101,20 +101,27 @@ class World:
         return self.events
 
     def _collide(self) -> list[CollisionEvent]:
-        """Collision events of this step over every actor; only the pose columns are joined
-        here, the full table is built only when something touches."""
-        tr, wk, sc, e, c = self.traffic, self.walkers, self.scripted, self.ego, self.config.ego
-        nw = len(wk.id)
-        if len(self._walker_size) != nw:
-            self._walker_size = np.full(nw, 0.5)
-        ids = np.concatenate([[0], tr.id, wk.id, sc.id])
+        """Collision events of this step over every actor. Only the pose columns are joined
+        each step; ids and sizes are joined again only when the set of actors changed, and the
+        full actor table is built only when something touches."""
+        tr, wk, sc, e = self.traffic, self.walkers, self.scripted, self.ego
+        key = (tr.id, wk.id, sc.id)
+        if self._shape_key is None or any(a is not b for a, b in zip(key, self._shape_key,
+                                                                    strict=True)):
+            c, nt, nw = self.config.ego, len(tr), len(wk.id)
+            walker = np.full(nw, 0.5)
+            self._cols = (
+                np.concatenate([[0], tr.id, wk.id, sc.id]),
+                np.concatenate([[c.length_m], tr.length, walker, sc.size[:, 0]]),
+                np.concatenate([[c.width_m], tr.width, walker, sc.size[:, 1]]),
+                np.concatenate([np.zeros(1 + nt, bool), np.ones(nw, bool),
+                                np.zeros(len(sc), bool)]),
+                np.concatenate([[0], np.arange(1 + nt + nw, 1 + nt + nw + len(sc))]),
+            )
+            self._shape_key = key
+        ids, length, width, is_walker, free = self._cols
         xy = np.concatenate([e.xy[None], tr.xy, wk.xy, sc.xy])
         heading = np.concatenate([[e.heading], tr.heading, wk.heading, sc.heading])
-        length = np.concatenate([[c.length_m], tr.length, self._walker_size, sc.size[:, 0]])
-        width = np.concatenate([[c.width_m], tr.width, self._walker_size, sc.size[:, 1]])
-        is_walker = np.zeros(len(xy), bool)
-        is_walker[1 + len(tr): 1 + len(tr) + nw] = True
-        free = np.concatenate([[0], np.arange(len(xy) - len(sc), len(xy))])
         return self.collisions.detect(ids, xy, heading, length, width, is_walker, free, self.t,
                                       self.actors)
 
@@ -130,15 +137,19 @@ class World:
         e, w, sc = self.ego, self.walkers, self.scripted
         on_lane = self.ego_lane >= 0 and abs(self.ego_d) < 2.5
         road = np.flatnonzero(w.mode >= CROSS)  # crossing or scripted walkers
-        z = np.concatenate([[complex(e.x, e.y)], sc.xy[:, 0] + 1j * sc.xy[:, 1],
-                            w.xy[road, 0] + 1j * w.xy[road, 1]])
+        # on a lane outside junctions the ego is already seen as an occupant of that lane
+        ego_free = not on_lane or self.map.lanes.junction[self.ego_lane] >= 0 or abs(
+            self.ego_d) > 1.0
+        z = np.concatenate([[complex(e.x, e.y)] if ego_free else [],
+                            sc.xy[:, 0] + 1j * sc.xy[:, 1], w.xy[road, 0] + 1j * w.xy[road, 1]])
         return {
             "lane": np.array([self.ego_lane] if on_lane else [], np.int64),
             "s": np.array([self.ego_s] if on_lane else []),
             "v": np.array([e.speed] if on_lane else []),
             "half": self._ego_half if on_lane else self._empty,
             "z": z,
-            "r_free": np.concatenate([self._ego_r, sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
+            "r_free": np.concatenate([self._ego_r if ego_free else self._empty,
+                                      sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
         }
 
     # ---- views ------------------------------------------------------------------------------
