@@ -152,6 +152,19 @@ class World:
                                       sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
         }
 
+    def script_crossing(self, kind: ActorKind, start_xy: np.ndarray, end_xy: np.ndarray,
+                        speed_mps: float, delay_s: float = 0.0) -> int:
+        """Make a pedestrian, cyclist or vehicle appear at `start_xy` (2,) m, wait `delay_s` s,
+        then move straight to `end_xy` at `speed_mps` and stop there, ignoring every rule (a
+        scenario's crossing). Returns its actor id."""
+        if kind == ActorKind.PEDESTRIAN:
+            aid = self.walkers.script_crossing(np.asarray(start_xy, float),
+                                               np.asarray(end_xy, float), speed_mps, delay_s)
+        else:
+            aid = self.scripted.add(kind, start_xy, end_xy, speed_mps, self.t + delay_s)
+        self._table = None
+        return aid
+
     # ---- views ------------------------------------------------------------------------------
     def ego_table(self) -> ActorTable:
         e, c = self.ego, self.config.ego
