@@ -1,0 +1,273 @@
+"""Tests for sim.traffic: lights, stop signs, priority, crash-free flow, lane changes, merges,
+turns, density upkeep, cyclists and yellow-light decisions. Small scenes, a few hundred steps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.types import ActorKind, JunctionControl, LaneKind, LightState, RoadOption
+from sim.world import World
+from tests.sim.helpers import clear, junctions_of, place, quiet_world, row, through_path
+
+
+def _run(w: World, steps: int) -> None:
+    for _ in range(steps):
+        w.step(0.0, 0.0, 1.0)
+
+
+def _junction_lights(w: World, jid: int) -> list[int]:
+    return [x.id for x in w.map.lights if x.junction_id == jid]
+
+
+@pytest.fixture()
+def urban() -> World:
+    return quiet_world("urban")
+
+
+def test_red_light_stops_before_line_then_goes_on_green(urban: World) -> None:
+    """A car approaching a red light stops with its front before the stop line, goes on green."""
+    w, lt = urban, urban.map.lanes
+    light = w.map.lights[0]
+    lane = light.lane_id
+    ids = _junction_lights(w, light.junction_id)
+    w.signals.force(ids, LightState.RED)
+    path = through_path(w.map, lane)
+    a = place(w.traffic, path, lt.hold_s[lane] - 50.0, 11.0)
+    tr = w.traffic
+    front_max = -np.inf
+    for _ in range(400):
+        w.step(0.0, 0.0, 1.0)
+        r = row(tr, a)
+        assert tr.lane[r] == lane, "ran the red light"
+        front_max = max(front_max, tr.s[r] + tr.half[r])
+    r = row(tr, a)
+    assert tr.v[r] < 0.1
+    assert front_max <= lt.hold_s[lane] + 0.1
+    assert front_max > lt.hold_s[lane] - 4.0, "stopped far short of the line"
+    w.signals.force(ids, LightState.GREEN)
+    lanes_seen = set()
+    for _ in range(200):
+        w.step(0.0, 0.0, 1.0)
+        lanes_seen.add(int(tr.lane[row(tr, a)]))
+    assert path[1] in lanes_seen and path[2] in lanes_seen
+
+
+def test_stop_sign_full_stop_near_line(urban: World) -> None:
+    """At a stop sign a car stops (< 0.3 m/s) within 2.5 m of the line before entering."""
+    w, lt = urban, urban.map.lanes
+    sign = next(x for x in w.map.stop_signs
+                if w.map.junctions[x.junction_id].control == JunctionControl.ALL_WAY_STOP)
+    lane = sign.lane_id
+    path = through_path(w.map, lane)
+    a = place(w.traffic, path, lt.hold_s[lane] - 45.0, 11.0)
+    tr = w.traffic
+    stopped_near = False
+    entered = False
+    for _ in range(500):
+        w.step(0.0, 0.0, 1.0)
+        r = row(tr, a)
+        if tr.lane[r] == lane:
+            gap = lt.hold_s[lane] - (tr.s[r] + tr.half[r])
+            assert stopped_near or gap > -0.1, "front crossed the stop line before the stop"
+            if tr.v[r] < 0.3 and gap <= 2.5:
+                stopped_near = True
+        else:
+            assert stopped_near, "entered the junction without a full stop"
+            entered = True
+            break
+    assert entered, "never entered the junction after stopping"
+
+
+def _priority_pair(w: World) -> tuple[list[int], list[int]]:
+    """(minor path, major path) through one PRIORITY junction whose connectors conflict, the
+    major movement straight where possible."""
+    m, lt = w.map, w.map.lanes
+    for jid in junctions_of(m, JunctionControl.PRIORITY):
+        j = m.junctions[jid]
+        drive = [e for e in j.entries if lt.kind[e] == LaneKind.DRIVING]
+        minors = [e for e in drive if lt.stop_sign[e] >= 0]
+        majors = [e for e in drive if lt.stop_sign[e] < 0]
+        best = None
+        for mi in minors:
+            for cm in lt.successors[mi]:
+                if cm < 0 or lt.kind[cm] != LaneKind.DRIVING:
+                    continue
+                for ma in majors:
+                    for cM in lt.successors[ma]:
+                        if cM < 0 or lt.kind[cM] != LaneKind.DRIVING or not lt.conflict[cm, cM]:
+                            continue
+                        pair = ([mi, int(cm), int(lt.successors[cm, 0])],
+                                [ma, int(cM), int(lt.successors[cM, 0])])
+                        if lt.turn[cM] == RoadOption.STRAIGHT:
+                            return pair
+                        best = best or pair
+        if best:
+            return best
+    raise AssertionError("no conflicting minor / major movements on any priority junction")
+
+
+@pytest.mark.parametrize("major_gap_m", [30.0, 60.0])
+def test_priority_minor_yields_to_major(urban: World, major_gap_m: float) -> None:
+    """A minor-road car stopped at its line waits while a conflicting major-road car approaches
+    and crosses; the major-road car never stops."""
+    w, lt = urban, urban.map.lanes
+    minor, major = _priority_pair(w)
+    tr = w.traffic
+    a = place(tr, minor, lt.hold_s[minor[0]] - 2.3 - 1.0, 0.0)  # front 1 m before the line
+    v0 = 12.0
+    b = place(tr, major, lt.hold_s[major[0]] - major_gap_m, v0, v_des=v0)
+    v_min_major = np.inf
+    major_done = False
+    cut_in = ""
+    for _ in range(400):
+        w.step(0.0, 0.0, 1.0)
+        ra, rb = row(tr, a), row(tr, b)
+        if not major_done:
+            if rb < 0 or tr.lane[rb] not in major[:2]:
+                major_done = True
+            else:
+                v_min_major = min(v_min_major, tr.v[rb])
+                if tr.lane[ra] != minor[0] and not cut_in:
+                    cut_in = f"lane {tr.lane[rb]} s={tr.s[rb]:.1f} v={tr.v[rb]:.1f}"
+    assert major_done, "the major-road car never cleared the junction"
+    assert v_min_major > 0.5 * v0, f"the major-road car slowed to {v_min_major:.2f} m/s"
+    assert not cut_in, f"minor car entered while the major car was on {cut_in}"
+    assert tr.lane[row(tr, a)] != minor[0], "the minor car never went after the major car"
+
+
+MAPS = [("urban", 20), ("residential", 20), ("rural", 0), ("highway", 0)]
+
+
+@pytest.mark.parametrize(("map_name", "pedestrians"), MAPS)
+def test_no_collisions_between_background_actors(map_name: str, pedestrians: int) -> None:
+    """60 vehicles for 100 s: no collision between two non-ego actors."""
+    w = quiet_world(map_name, seed=1, vehicles=60, pedestrians=pedestrians)
+    assert len(w.traffic) >= 30
+    events = []
+    for _ in range(2000):
+        events += [e for e in w.step(0.0, 0.0, 1.0) if e.id_a != 0 and e.id_b != 0]
+    assert events == []
+
+
+def test_highway_lane_changes_and_merges() -> None:
+    """Vehicles change to neighbour lanes, and the on-ramp acceleration lanes empty out."""
+    w = quiet_world("highway", seed=0, vehicles=60)
+    tr, lt = w.traffic, w.map.lanes
+    merge = np.flatnonzero(tr.must_merge)
+    assert len(merge) >= 2
+    # one car per direction starts on the on-ramp, headed into the acceleration lane
+    ramp_cars = {}
+    for lane in merge:
+        ramp = int(lt.predecessors[lane, 0])
+        ramp_cars[place(tr, [ramp, int(lane)], lt.length[ramp] - 30.0, 15.0)] = int(lane)
+    prev = dict(zip(tr.id.tolist(), tr.lane.tolist(), strict=True))
+    changers: set[int] = set()
+    standing = np.zeros(0)
+    stuck_steps: dict[int, int] = {}
+    for _ in range(1500):
+        w.step(0.0, 0.0, 1.0)
+        for i, lane in zip(tr.id.tolist(), tr.lane.tolist(), strict=True):
+            old = prev.get(i)
+            if old is not None and old != lane and lane in (lt.left[old], lt.right[old]):
+                changers.add(i)
+            prev[i] = lane
+        on_merge = tr.must_merge[tr.lane]
+        standing = tr.id[on_merge & (tr.v < 0.5) & (tr.s > lt.length[tr.lane] - 10.0)]
+        for i in standing.tolist():
+            stuck_steps[i] = stuck_steps.get(i, 0) + 1
+    assert len(changers - set(ramp_cars)) >= 5, f"only {len(changers)} cars changed lanes"
+    assert max(stuck_steps.values(), default=0) < 200, "a car stood at a merge lane end > 10 s"
+    for aid, lane in ramp_cars.items():
+        r = row(tr, aid)
+        assert r < 0 or not tr.must_merge[tr.lane[r]], f"ramp car {aid} never left lane {lane}"
+
+
+def test_turns_through_junctions() -> None:
+    """Urban traffic traverses junction connectors that turn left and right."""
+    w = quiet_world("urban", seed=2, vehicles=60)
+    tr, lt = w.traffic, w.map.lanes
+    seen: dict[int, set[int]] = {int(RoadOption.LEFT): set(), int(RoadOption.RIGHT): set()}
+    for _ in range(1200):
+        w.step(0.0, 0.0, 1.0)
+        conn = lt.junction[tr.lane] >= 0
+        for t in seen:
+            seen[t].update(tr.id[conn & (lt.turn[tr.lane] == t)].tolist())
+    assert len(seen[int(RoadOption.LEFT)]) >= 3
+    assert len(seen[int(RoadOption.RIGHT)]) >= 3
+
+
+@pytest.mark.parametrize("map_name", ["urban", "highway"])
+def test_density_is_maintained(map_name: str) -> None:
+    """With vehicles_count N and a radius covering the map, the count stays in [0.9 N, N]."""
+    n = 40
+    w = quiet_world(map_name, seed=3, vehicles=n)
+    _run(w, 200)
+    counts = []
+    for _ in range(1200):
+        w.step(0.0, 0.0, 1.0)
+        counts.append(len(w.traffic))
+    assert min(counts) >= 0.9 * n and max(counts) <= n, (min(counts), max(counts))
+
+
+def test_cyclists_ride_bike_lanes() -> None:
+    """Cyclists spawned on bike lanes keep to bike lanes wherever one continues."""
+    w = quiet_world("urban", seed=0)
+    tr, lt = w.traffic, w.map.lanes
+    bike_lanes = np.flatnonzero((lt.kind == LaneKind.BIKE) & (lt.junction < 0) & (lt.length > 60))
+    assert len(bike_lanes) > 0, "urban seed 0 has no bike lanes"
+    riders = [place(tr, [int(b)], 20.0, 4.0, v_des=4.5, kind=ActorKind.BICYCLE)
+              for b in bike_lanes[:12]]
+    # and the spawner puts cyclists on bike lanes only
+    clear_ids = set(riders)
+    tr.spawn(60)
+    spawned_bikes = tr.kind == ActorKind.BICYCLE
+    spawned_bikes &= ~np.isin(tr.id, list(clear_ids))
+    assert (lt.kind[tr.lane[spawned_bikes]] == LaneKind.BIKE).all()
+    prev = {a: int(tr.lane[row(tr, a)]) for a in riders}
+    for _ in range(600):
+        w.step(0.0, 0.0, 1.0)
+        for a in riders:
+            r = row(tr, a)
+            if r < 0:
+                continue
+            lane = int(tr.lane[r])
+            old = prev[a]
+            if lane != old:
+                succ = lt.successors[old][lt.successors[old] >= 0]
+                if (lt.kind[succ] == LaneKind.BIKE).any():
+                    assert lt.kind[lane] == LaneKind.BIKE, f"cyclist {a} left the bike lanes"
+                prev[a] = lane
+            if lt.kind[lane] == LaneKind.BIKE:
+                xy_lane, _h = lt.pose(np.array([lane]), np.array([tr.s[r]]))
+                assert np.linalg.norm(tr.xy[r] - xy_lane[0]) < 0.5
+
+
+def test_yellow_near_goes_far_stops(urban: World) -> None:
+    """When the light turns yellow, a car that cannot stop comfortably goes through; a car far
+    from the line stops before it."""
+    w, lt = urban, urban.map.lanes
+    clear(w)
+    tr = w.traffic
+    j_near, j_far = junctions_of(w.map, JunctionControl.SIGNALIZED)[:2]
+    near_light = next(x for x in w.map.lights if x.junction_id == j_near)
+    far_light = next(x for x in w.map.lights if x.junction_id == j_far)
+    for jid in (j_near, j_far):
+        w.signals.force(_junction_lights(w, jid), LightState.RED)
+    w.signals.force([near_light.id, far_light.id], LightState.YELLOW)
+    ln, lf = near_light.lane_id, far_light.lane_id
+    v = 11.0
+    near = place(tr, through_path(w.map, ln), lt.hold_s[ln] - 2.3 - 8.0, v, v_des=v)
+    far = place(tr, through_path(w.map, lf), lt.hold_s[lf] - 2.3 - 45.0, v, v_des=v)
+    front_far = -np.inf
+    near_entered = False
+    for _ in range(300):
+        w.step(0.0, 0.0, 1.0)
+        rn, rf = row(tr, near), row(tr, far)
+        near_entered |= rn < 0 or tr.lane[rn] != ln
+        if tr.lane[rf] == lf:
+            front_far = max(front_far, tr.s[rf] + tr.half[rf])
+    assert near_entered, "the car 8 m from the line at 11 m/s stopped on yellow"
+    rf = row(tr, far)
+    assert tr.lane[rf] == lf and tr.v[rf] < 0.1, "the far car did not stop on yellow"
+    assert front_far <= lt.hold_s[lf] + 0.1
