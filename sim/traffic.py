@@ -33,6 +33,7 @@ RED, YELLOW = int(LightState.RED), int(LightState.YELLOW)
 SPLIT_M = 10.0  # how far sibling connectors stay too close to ignore each other (m)
 MAX_SIBLINGS = 4
 TRUCK_MIN_LIMIT_MPS = 60 / 3.6
+FULL_STOP_MPS = 0.1  # a stop at a stop sign counts below this speed (the leaderboard's)
 FAR = 1e4
 
 
@@ -50,6 +51,7 @@ class TrafficConfig:
     lateral_accel_mps2: float = 2.5  # sets curve speeds: v = sqrt(a_lat * radius)
     request_time_s: float = 3.5  # ask a junction for passage this long before the stop line
     request_min_m: float = 12.0
+    yield_time_s: float = 6.0  # lower-ranked movements wait for traffic this close in time
     lat_speed_mps: float = 1.0  # lateral speed while changing lanes
     lane_change_every_s: float = 4.0
     bike_share: float = 0.1  # share of spawned actors that are cyclists where bike lanes exist
@@ -391,7 +393,7 @@ class Traffic:
         # ---- hold points and junction grants ----
         entering = self.entry & ~self.granted
         hold_gap = self.hold - front
-        at_line = entering & (hold_gap < 2.5) & (v < 0.3)
+        at_line = entering & (hold_gap < 2.5) & (v < FULL_STOP_MPS)
         self.wait_since = np.where(at_line & ~self.stopped, t, self.wait_since)
         self.stopped |= at_line
         light = lane_light[lane0]
@@ -402,7 +404,7 @@ class Traffic:
         ask &= gap >= hold_gap - 0.5  # first in line
         ask_rows = np.flatnonzero(ask)
         if len(ask_rows):
-            self._grant(ask_rows, occ_lane, first_rear)
+            self._grant(ask_rows, occ_lane, first_rear, may_go)
         hold = entering & ~self.granted & (hold_gap < gap)
         gap = np.where(hold, hold_gap, gap)
         v_lead = np.where(hold, 0.0, v_lead)
@@ -433,12 +435,14 @@ class Traffic:
             self._lane_changes(gap, v_lead, s_lane, s_rear, occ_s[order])
         self._update_pose()
 
-    def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, first_rear: np.ndarray) -> None:
+    def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, first_rear: np.ndarray,
+               may_go: np.ndarray) -> None:
         """Give junction passage to requesters whose movement is clear, best rank first.
 
-        Clear: no conflicting connector holds an occupant or a grant, and the exit lane has room
-        for the vehicle. Requesters are served by priority, then by how long they waited; each
-        grant blocks the later requesters it conflicts with.
+        Clear: no conflicting connector holds an occupant or a grant, the exit lane has room
+        for the vehicle, and no higher-ranked vehicle allowed to go (`may_go` (T,)) will reach
+        a conflicting connector within `yield_time_s`. Requesters are served by priority, then
+        by how long they waited; each grant blocks the later requesters it conflicts with.
         """
         lt = self.lt
         conn = self.path[ask, 1]
@@ -447,6 +451,14 @@ class Traffic:
         taken[self.path[self.granted, 1]] = True
         free = ~(lt.conflict[conn] & taken[:-1]).any(axis=1)
         free &= first_rear[self.path[ask, 2]] >= self.length[ask] + 3.0
+        # a movement also waits for higher-ranked traffic that will reach a conflicting
+        # connector before it could clear the junction (a minor road yields to the major one)
+        coming = np.flatnonzero(self.entry & ~self.granted & may_go & (
+            self.hold - self.s - self.half < self.cfg.yield_time_s * np.maximum(self.v, 0.5)))
+        if len(coming) and free.any():
+            c_conn = self.path[coming, 1]
+            outranked = lt.priority[c_conn][None, :] > lt.priority[conn][:, None]
+            free &= ~(lt.conflict[conn][:, c_conn] & outranked).any(axis=1)
         if not free.any():
             return
         ask, conn = ask[free], conn[free]
