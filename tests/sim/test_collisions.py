@@ -59,19 +59,24 @@ def _approach(world: World, prop: int, dist_m: float = 9.0) -> tuple[np.ndarray,
     raise LookupError(f"no clear approach to prop {prop}")
 
 
-@pytest.mark.parametrize("kind, expect", [(PropKind.PARKED_CAR, ActorKind.VEHICLE),
-                                          (PropKind.BUILDING, ActorKind.STATIC)])
-def test_ego_into_prop(urban: World, kind: int, expect: ActorKind) -> None:
-    """Full throttle straight at a prop: one event with id -1 - prop index and the prop's kind."""
-    props = urban.map.props
-    for prop in np.flatnonzero(props.kind == kind)[:20].tolist():
+def _reachable_prop(world: World, kind: int) -> tuple[int, np.ndarray, float]:
+    """The first prop of `kind` with a clear approach: (index, start xy, heading)."""
+    props = world.map.props
+    for prop in np.flatnonzero(props.kind == kind)[:30].tolist():
         try:
-            start, heading = _approach(urban, prop)
-            break
+            return (prop, *_approach(world, prop))
         except LookupError:
             continue
-    else:
-        pytest.fail(f"no prop of kind {kind} with a clear approach")
+    pytest.fail(f"no prop of kind {kind} with a clear approach")
+
+
+@pytest.mark.parametrize("kind, expect", [(PropKind.PARKED_CAR, ActorKind.VEHICLE),
+                                          (PropKind.BUILDING, ActorKind.STATIC),
+                                          (PropKind.TREE, ActorKind.STATIC),
+                                          (PropKind.POLE, ActorKind.STATIC)])
+def test_ego_into_prop(urban: World, kind: int, expect: ActorKind) -> None:
+    """Full throttle straight at a prop: one event with id -1 - prop index and the prop's kind."""
+    prop, start, heading = _reachable_prop(urban, kind)
     urban.reset(0, start, heading)
     assert urban.events == []
     events = _ego_events(_drive(urban, 60))
@@ -82,6 +87,19 @@ def test_ego_into_prop(urban: World, kind: int, expect: ActorKind) -> None:
     assert first.kind_b == expect
     assert first.speed_a_mps > 0 and first.speed_b_mps == 0.0
     assert sum(e.id_b == first.id_b for e in events) == 1  # reported once while pushing on
+
+
+def test_scripted_bicycle_into_building(urban: World) -> None:
+    """Scripted actors are free movers: they hit static props too (BICYCLE vs STATIC)."""
+    prop, start, heading = _reachable_prop(urban, PropKind.BUILDING)
+    lat = np.array([-math.sin(heading), math.cos(heading)])
+    urban.reset(0, start + 30.0 * lat, heading)  # the ego well away
+    bid = urban.scripted.add(ActorKind.BICYCLE, start, urban.map.props.center[prop], 5.0, 0.0)
+    events = _drive(urban, 60, throttle=0.0)
+    assert len(events) == 1, events
+    e = events[0]
+    assert (e.id_a, e.kind_a, e.id_b, e.kind_b) == (bid, ActorKind.BICYCLE, static_id(prop),
+                                                    ActorKind.STATIC)
 
 
 def _lane_point(world: World, seed: int = 3) -> tuple[np.ndarray, float]:

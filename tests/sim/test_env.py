@@ -139,3 +139,27 @@ def test_truncates_at_duration() -> None:
     flags = [env.step(np.zeros(3, np.float32))[3] for _ in range(20)]
     assert flags == [False] * 19 + [True]
     env.close()
+
+
+@pytest.mark.parametrize("terminate", [False, True])
+def test_collision_penalised(terminate: bool) -> None:
+    """A pedestrian stepping onto the ego: reward -10 (plus progress), crashed, and terminated
+    only with terminate_on_collision."""
+    env = _make({"vehicles_count": 0, "pedestrians_count": 0,
+                 "terminate_on_collision": terminate})
+    env.reset(seed=0)
+    u = env.unwrapped
+    xy = u.world.ego.xy
+    pid = u.world.walkers.script_crossing(xy + np.array([1.5, 1.5]), xy, 1.0)
+    hits = []
+    for _ in range(20):
+        _, reward, terminated, _, info = env.step(np.zeros(3, np.float32))
+        if info["crashed"]:
+            hits.append((reward, terminated, info))
+    assert len(hits) == 1
+    reward, terminated, info = hits[0]
+    assert reward == pytest.approx(-10.0)
+    assert terminated is terminate
+    assert pid in {info["collisions"][0].id_a, info["collisions"][0].id_b}
+    assert len(u.collisions) == 1
+    env.close()
