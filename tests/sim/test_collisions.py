@@ -184,3 +184,24 @@ def test_no_events_in_clear_scene(urban: World) -> None:
     urban.reset(0, xy, h)
     assert urban.events == []
     assert _drive(urban, 100, throttle=0.0) == []
+
+
+def test_clearance_map_covers_overlapping_props(urban: World) -> None:
+    """No point inside a prop counts as clear of props, also where props overlap (the
+    clearance map must rasterise the union of the props)."""
+    det, props = urban.collisions, urban.map.props
+    inside_clear = [k for k in range(len(props)) if det.clear_of_props(props.center[k], 0.1)]
+    assert inside_clear == [], f"{len(inside_clear)} prop centres count as clear"
+
+
+def test_ego_inside_overlapping_buildings_collides(urban: World) -> None:
+    """The ego placed at a building's centre where two buildings overlap touches them."""
+    det, props = urban.collisions, urban.map.props
+    for k in np.flatnonzero(props.kind == PropKind.BUILDING).tolist():
+        under = det.space.point_query(tuple(map(float, props.center[k])), 0.0, _ALL)
+        if len(under) > 1:
+            break
+    else:
+        pytest.skip("no overlapping buildings on this map")
+    urban.reset(0, props.center[k], 0.0)
+    assert static_id(k) in {e.id_b for e in urban.events}, urban.events
