@@ -73,7 +73,8 @@ class CollisionDetector:
         if len(props):
             corners = box_corners(props.center, props.yaw, props.size[:, 0], props.size[:, 1])
             px = np.round((corners - lo) / self.cell).astype(np.int32)
-            cv2.fillPoly(mask, list(px), 0)
+            for poly in px:  # one by one: a single fillPoly would leave overlaps unfilled
+                cv2.fillConvexPoly(mask, poly, 0)
         self.clearance = cv2.distanceTransform(mask, cv2.DIST_L2, 5) * self.cell - self.cell
 
     def clear_of_props(self, xy: np.ndarray, radius_m: float) -> bool:
