@@ -100,7 +100,7 @@ class TownEnv(AbstractEnv):
         self.done = False
         self._reset()
         obs = self._observe()
-        return obs, self._info()
+        return obs, self._info(self.collisions)
 
     def _reset(self) -> None:
         wc = self._world_config(self.config)
@@ -116,7 +116,7 @@ class TownEnv(AbstractEnv):
             self.route = random_route(self.world.map, rng, self.config["route_length_m"])
         self.world.reset(episode_seed, self.route.points[0], float(self.route.heading[0]))
         self.route_index = 0
-        self.collisions: list = []
+        self.collisions: list = [e for e in self.world.events if e.id_a == 0 or e.id_b == 0]
 
     def step(self, action):
         a = np.asarray(action, np.float64).reshape(3)

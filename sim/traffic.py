@@ -54,7 +54,6 @@ class TrafficConfig:
     yield_time_s: float = 6.0  # lower-ranked movements wait for traffic this close in time
     lat_speed_mps: float = 1.0  # lateral speed while changing lanes
     lane_change_every_s: float = 4.0
-    bike_share: float = 0.1  # share of spawned actors that are cyclists where bike lanes exist
     truck_share: float = 0.08
 
 
@@ -116,7 +115,7 @@ class Traffic:
         cw_s = np.maximum(rows[:, 1] - 0.3, 0.0)
         self.cw_occ = np.stack((rows[:, 0], cw_s, np.zeros(len(rows)), np.zeros(len(rows))))
         bounds = np.cumsum([0] + [len(c) for c in cw])
-        self.cw_rows = [np.arange(a, b) for a, b in itertools.pairwise(bounds)]
+        self.cw_blocks = [self.cw_occ[:, a:b] for a, b in itertools.pairwise(bounds)]
         spawn_ok = (lt.junction < 0) & (lt.kind != LaneKind.PARKING) & (lt.length > 25) & ~(
             self.must_merge)
         pts_lane = np.repeat(np.arange(L), lt.count)
@@ -322,9 +321,7 @@ class Traffic:
         if len(ext["lane"]):
             parts.append(np.stack((ext["lane"].astype(np.float64), ext["s"], ext["half"],
                                    ext["v"])))
-        if len(busy_crosswalks):
-            parts.append(self.cw_occ[:, np.concatenate([self.cw_rows[c] for c in
-                                                        busy_crosswalks])])
+        parts.extend(self.cw_blocks[c] for c in busy_crosswalks.tolist())
         occ = np.concatenate(parts, axis=1)
         # near the start of a connector an occupant also blocks the connectors that leave the
         # same entry lane: the paths have not yet diverged
@@ -373,8 +370,9 @@ class Traffic:
                 v_lead[g] = np.where(closer, s_v[np.minimum(pos, len(order) - 1)], v_lead[g])
         # else the first occupant on the next two lanes of the path
         p1, p2 = self.path[:, 1], self.path[:, 2]
-        c1 = to_end + first_rear[p1] - half
-        c2 = to_end + self.len_p1 + first_rear[p2] - half
+        rem = to_end - half  # from the front to the end of the lane
+        c1 = rem + first_rear[p1]
+        c2 = rem + self.len_p1 + first_rear[p2]
         use = ~same & (np.minimum(c1, c2) < gap)
         gap = np.where(use, np.minimum(c1, c2), gap)
         v_lead = np.where(use, np.where(c1 <= c2, first_v[p1], first_v[p2]), v_lead)
@@ -409,12 +407,11 @@ class Traffic:
         gap = np.where(hold, hold_gap, gap)
         v_lead = np.where(hold, 0.0, v_lead)
         # ---- speed: IDM towards the leader, desired speed capped ahead of slower lanes ----
-        v0 = np.minimum(self.vcap, np.sqrt(self.vmax2_p1 + self.two_b * np.maximum(
-            to_end - half, 0.0)))
+        v0 = np.minimum(self.vcap, np.sqrt(self.vmax2_p1 + self.two_b * np.maximum(rem, 0.0)))
         v0 = np.maximum(v0, 0.5)
         s_star = cfg.min_gap_m + np.maximum(0.0, v * (cfg.headway_s + (v - v_lead) * self.idm_k))
         acc = cfg.accel_mps2 * (1 - (v / v0) ** 4 - (s_star / np.maximum(gap, 0.05)) ** 2)
-        acc = np.clip(acc, -cfg.max_decel_mps2, cfg.accel_mps2)
+        acc = np.maximum(np.minimum(acc, cfg.accel_mps2), -cfg.max_decel_mps2)
         v_new = np.maximum(v + acc * dt, 0.0)
         self.s = s0 + 0.5 * (v + v_new) * dt
         self.acc = (v_new - v) * (1.0 / dt)
