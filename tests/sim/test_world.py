@@ -109,3 +109,27 @@ def test_fixed_step() -> None:
     assert world.ego == ref
     assert world.steps == 40
     assert world.t == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("kind", [ActorKind.PEDESTRIAN, ActorKind.BICYCLE])
+def test_script_crossing_anywhere(kind: ActorKind) -> None:
+    """A scenario makes a pedestrian or cyclist cross anywhere at a given speed after a delay."""
+    w = World(WorldConfig(vehicles_count=0, pedestrians_count=0))
+    w.reset(0, w.map.bounds[0] - 50.0, 0.0)
+    start, end = np.array([40.0, 10.0]), np.array([40.0, 30.0])
+    aid = w.script_crossing(kind, start, end, speed_mps=2.0, delay_s=1.0)
+    for _ in range(20):  # 1 s: still waiting
+        w.step(0.0, 0.0, 1.0)
+    a = w.actors()
+    r = a.row(aid)
+    assert a.kind[r] == kind
+    assert np.allclose(a.xy[r], start, atol=0.15)
+    for _ in range(100):  # 5 s at 2 m/s: 10 m along
+        w.step(0.0, 0.0, 1.0)
+    a = w.actors()
+    r = a.row(aid)
+    assert abs(a.xy[r, 1] - 20.0) < 0.3 and abs(a.xy[r, 0] - 40.0) < 1e-6
+    for _ in range(120):  # arrives and stays
+        w.step(0.0, 0.0, 1.0)
+    a = w.actors()
+    assert np.allclose(a.xy[a.row(aid)], end, atol=1e-6)
