@@ -60,16 +60,13 @@ class TrafficConfig:
 class Traffic:
     """All lane-following actors. T rows; every array is (T,) unless noted."""
 
-    def __init__(self, world_map: Map, rng: np.random.Generator, ids: IdSource,
-                 config: TrafficConfig = TrafficConfig()):
+    def __init__(self, world_map: Map, config: TrafficConfig = TrafficConfig()):
+        """Per-map lane facts are computed here once; `reset` starts an episode."""
         self.map = world_map
-        self.rng = rng
-        self.ids = ids
         self.cfg = config
         lt = world_map.lanes
         self.lt = lt
         L = len(lt)
-        self.n_lanes = L
         self.is_conn = lt.junction >= 0
         # speed each lane allows: limit and curvature
         curv = np.zeros(L)
@@ -86,7 +83,6 @@ class Traffic:
             ok = side >= 0
             neighbour_goes_on[ok] |= nsucc[side[ok]] > 0
         self.must_merge = (nsucc == 0) & neighbour_goes_on
-        self.dead_end = (nsucc == 0) & ~self.must_merge
         self.hold_s = np.where(np.isnan(lt.hold_s), FAR, lt.hold_s)
         self.has_hold = ~np.isnan(lt.hold_s)
         # arrays over lanes padded with one "no lane" entry (index L) that paths use as filler
@@ -103,9 +99,7 @@ class Traffic:
             self.siblings[i, :len(sib)] = sib
         self.has_stop_sign = lt.stop_sign >= 0
         self.idm_k = 1.0 / (2 * np.sqrt(config.accel_mps2 * config.comfort_decel_mps2))
-        self.lane_ids = np.arange(L + 1)
         self.len_pad = np.append(lt.length, FAR)
-        self.v_cap = self.lane_vmax
         self.vmax2_pad = np.append(self.lane_vmax ** 2, FAR)
         self.two_b = 2 * config.comfort_decel_mps2
         self.wall_s = np.append(np.where(self.must_merge, lt.length, FAR), FAR)
@@ -124,6 +118,11 @@ class Traffic:
         self.spawn_lane = pts_lane[keep]
         self.spawn_s = pts_s[keep]
         self.spawn_xy = lt.points[keep]
+
+    def reset(self, rng: np.random.Generator, ids: IdSource) -> None:
+        """Start an episode with no actors, drawing from `rng` and taking ids from `ids`."""
+        self.rng = rng
+        self.ids = ids
         self._alloc(0)
 
     # ---- state ------------------------------------------------------------------------------
@@ -189,7 +188,7 @@ class Traffic:
         self.hold = self.hold_s[lane]
         self.entry = self.has_hold[lane] & (p1 < self.pad)
         self.stop_sign = self.has_stop_sign[lane]
-        self.vcap = np.minimum(self.v_cap[lane], self.v_des)
+        self.vcap = np.minimum(self.lane_vmax[lane], self.v_des)
         self.len_p1 = self.len_pad[p1]
         self.vmax2_p1 = self.vmax2_pad[p1]
 
@@ -306,7 +305,7 @@ class Traffic:
         n = len(self)
         if n == 0:
             return
-        cfg, lt = self.cfg, self.lt
+        cfg = self.cfg
         half, lane0, s0, v = self.half, self.lane, self.s, self.v
         to_end = self.lane_len - s0
         # ---- occupancy: every lane-bound thing sorted by (lane, s) ----

@@ -42,6 +42,7 @@ class World:
         self.map = get_map(config)
         self.signals = Signals(self.map)
         self.collisions = CollisionDetector(self.map)
+        self.traffic = Traffic(self.map, config.traffic)
         self.dt = DT
         self._ego_half = np.array([config.ego.length_m / 2])
         self._ego_r = np.array([config.ego.width_m / 2 + 0.2])
@@ -57,7 +58,7 @@ class World:
         self.ego = EgoState(float(ego_xy[0]), float(ego_xy[1]), float(ego_heading),
                             float(ego_speed))
         self.control = (0.0, 0.0, 0.0)
-        self.traffic = Traffic(self.map, self.rng, self.ids, self.config.traffic)
+        self.traffic.reset(self.rng, self.ids)
         self.walkers = Walkers(self.map, self.rng, self.ids)
         self.scripted = Scripted(self.ids)
         self.signals.forced[:] = -1
