@@ -100,10 +100,11 @@ def segments_intersect(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nd
     return (d1 * d2 < 0) & (d3 * d4 < 0)
 
 
-def boxes_overlap(ca: np.ndarray, ha: np.ndarray, la: float, wa: float, cb: np.ndarray,
-                  hb: np.ndarray, lb: float, wb: float) -> np.ndarray:
-    """Separating-axis test between oriented boxes A (centers (..., 2), headings (...,), length
-    la, width wa m) and B, broadcasting over the leading shapes. Returns bool overlap."""
+def boxes_overlap(ca: np.ndarray, ha: np.ndarray, la: float | np.ndarray, wa: float | np.ndarray,
+                  cb: np.ndarray, hb: np.ndarray, lb: float | np.ndarray,
+                  wb: float | np.ndarray) -> np.ndarray:
+    """Separating-axis test between oriented boxes A (centers (..., 2), headings (...,), lengths
+    la, widths wa m) and B, everything broadcasting over the leading shapes. Returns bool."""
     d = cb - ca
     out = np.ones(np.broadcast(ha, hb).shape, bool)
     for h in (ha, hb):

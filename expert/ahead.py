@@ -1,0 +1,107 @@
+"""The ahead vehicle on the ego's lane and the ahead decision with hysteresis."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from expert.config import AheadThresholds
+from expert.cot import AheadDecision
+from expert.route_view import RouteView
+
+# decision levels from closest to freest; thresholds below each level's upper bound
+_LEVELS = (AheadDecision.BRAKE, AheadDecision.SLOW_DOWN, AheadDecision.FOLLOW_AHEAD,
+           AheadDecision.SPEED_LIMIT)
+
+
+@dataclass(frozen=True)
+class Ahead:
+    """The nearest vehicle ahead on the route: row in the actor table, bumper gap (m), its speed
+    along the route (m/s), closing speed ego - ahead (m/s), time to collision (s, inf if not
+    closing)."""
+
+    row: int
+    gap_m: float
+    speed_mps: float
+    closing_mps: float
+    ttc_s: float
+
+
+def find_ahead(view: RouteView, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray,
+               length: np.ndarray, is_vehicle: np.ndarray, ego_speed: float,
+               ego_half_length: float, lane_half_width_m: float, search_m: float
+               ) -> Ahead | None:
+    """Vehicles (rows with `is_vehicle`) whose centre lies within `lane_half_width_m` of the
+    route ahead and that drive along it (within 45 degrees); the nearest by route distance."""
+    sl = view.span(search_m + 10.0)
+    pts = view.route.points[sl]
+    cand = np.flatnonzero(is_vehicle)
+    if len(cand) == 0 or len(pts) < 2:
+        return None
+    d2 = np.sum((xy[cand, None, :] - pts[None]) ** 2, axis=2)  # (C, P)
+    j = np.argmin(d2, axis=1)
+    near = d2[np.arange(len(cand)), j] < lane_half_width_m ** 2
+    rh = view.route.heading[sl][j]
+    aligned = np.cos(heading[cand] - rh) > math.cos(math.radians(45))
+    ok = near & aligned & (j > 0)
+    if not ok.any():
+        return None
+    cand, j, rh = cand[ok], j[ok], rh[ok]
+    along = view.s[sl][j] - view.progress_m
+    gap = along - ego_half_length - length[cand] / 2
+    k = int(np.argmin(along))
+    if along[k] > search_m:
+        return None
+    v_along = float(speed[cand[k]] * math.cos(heading[cand[k]] - rh[k]))
+    closing = ego_speed - v_along
+    g = max(float(gap[k]), 0.0)
+    ttc = g / closing if closing > 1e-3 else math.inf
+    return Ahead(int(cand[k]), g, v_along, closing, ttc)
+
+
+def ahead_decision(a: Ahead, previous: AheadDecision | None, target_kmh_of,
+                   th: AheadThresholds) -> AheadDecision:
+    """The paper's five-way ahead decision.
+
+    Distance decides when the gap is below `distance_mode_m`, or below `distance_mode_close_m`
+    while the speed difference is under `distance_mode_dv_mps`; otherwise time-to-collision.
+    The interval of `previous` is widened by the hysteresis margin. When both the resulting
+    target speed (`target_kmh_of(decision)`) and the ahead vehicle's speed are below
+    `near_static_kmh`, the decision becomes a near-static approach (a brake when already
+    closer than `near_static_min_gap_m`).
+    """
+    distance_mode = a.gap_m < th.distance_mode_m or (
+        a.gap_m < th.distance_mode_close_m and abs(a.closing_mps) < th.distance_mode_dv_mps)
+    if distance_mode:
+        x, bounds, margin = a.gap_m, (th.brake_m, th.slow_down_m, th.follow_m), th.hysteresis_m
+    else:
+        x, bounds = a.ttc_s, (th.brake_ttc_s, th.slow_down_ttc_s, th.follow_ttc_s)
+        margin = th.hysteresis_s
+    decision = _level(x, bounds, previous, margin)
+    if not distance_mode and decision == AheadDecision.SPEED_LIMIT:
+        reach = th.follow_gap_m + (th.hysteresis_m if previous == AheadDecision.FOLLOW_AHEAD
+                                   else 0.0)
+        if a.gap_m < reach:
+            decision = AheadDecision.FOLLOW_AHEAD
+    ahead_kmh = a.speed_mps * 3.6
+    if target_kmh_of(decision) < th.near_static_kmh and ahead_kmh < th.near_static_kmh:
+        decision = (AheadDecision.NEAR_STATIC_APPROACH if a.gap_m >= th.near_static_min_gap_m
+                    else AheadDecision.BRAKE)
+    return decision
+
+
+def _level(x: float, bounds: tuple[float, float, float], previous: AheadDecision | None,
+           margin: float) -> AheadDecision:
+    """The level whose interval [bounds[k-1], bounds[k]) holds x; the previous level's interval
+    is widened by `margin` on both sides first."""
+    edges = (-math.inf, *bounds, math.inf)
+    if previous in _LEVELS:
+        k = _LEVELS.index(previous)
+        if edges[k] - margin <= x < edges[k + 1] + margin:
+            return previous
+    for k, level in enumerate(_LEVELS):
+        if x < edges[k + 1]:
+            return level
+    return AheadDecision.SPEED_LIMIT

@@ -1,0 +1,110 @@
+"""Collision forecast: other actors rolled forward with a kinematic bicycle holding their current
+action (acceleration and steering, i.e. curvature), the ego rolled forward by its PID
+controllers following the planned waypoints; boxes tested for overlap at every future frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from expert.config import ExpertConfig
+from expert.formulas import first_waypoint_distance_m
+from expert.pid import PID
+from expert.route_view import RouteView
+from sim.ego import EgoConfig, EgoState, ego_step
+from sim.geometry import boxes_overlap
+
+MAX_CURVATURE = 0.3  # 1/m: no actor is forecast to turn tighter than this
+
+
+@dataclass(frozen=True)
+class Forecast:
+    """Predicted collisions: per actor (A,), the first colliding frame (-1: none)."""
+
+    first_hit: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.first_hit >= 0
+
+
+def roll_actors(xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, accel: np.ndarray,
+                yaw_rate: np.ndarray, frames: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-action kinematic bicycle for A actors over `frames` steps of dt s.
+
+    Curvature is held (yaw_rate / speed), so the turn tightens or opens with the path driven;
+    speed follows the held acceleration and stops at zero. Returns positions (A, F, 2) and
+    headings (A, F) at frames 1..F."""
+    t = dt * np.arange(1, frames + 1)
+    v = speed[:, None]
+    a = accel[:, None]
+    stop_t = np.where(a < 0, -v / np.minimum(a, -1e-9), np.inf)
+    tt = np.minimum(t[None], stop_t)
+    s = v * tt + 0.5 * a * tt * tt  # (A, F) distance driven
+    kappa = np.clip(yaw_rate / np.maximum(speed, 0.5), -MAX_CURVATURE, MAX_CURVATURE)[:, None]
+    h = heading[:, None] + kappa * s
+    ds = np.diff(np.concatenate([np.zeros((len(xy), 1)), s], axis=1), axis=1)
+    h_mid = h - 0.5 * kappa * ds
+    step = ds * np.exp(1j * h_mid)
+    z = (xy[:, 0] + 1j * xy[:, 1])[:, None] + np.cumsum(step, axis=1)
+    return np.stack([z.real, z.imag], axis=-1), h
+
+
+def roll_ego(state: EgoState, ego_cfg: EgoConfig, view: RouteView, lon: PID, lat: PID,
+             target_kmh: float, frames: int, dt: float, cfg: ExpertConfig,
+             steer_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ego driven virtually by copies of its PID controllers towards `target_kmh` along the
+    route (first waypoint at the speed-dependent distance). Returns positions (F, 2) and
+    headings (F,) at frames 1..F."""
+    lon, lat = lon.copy(), lat.copy()
+    st = state
+    progress = view.progress_m
+    out_xy = np.empty((frames, 2))
+    out_h = np.empty(frames)
+    for k in range(frames):
+        kmh = st.speed * 3.6
+        wx, wy = view.point_at(progress + first_waypoint_distance_m(kmh, cfg))
+        angle = math.atan2(wy - st.y, wx - st.x) - st.heading
+        angle = (angle + math.pi) % (2 * math.pi) - math.pi
+        throttle, steer, brake = pid_control(lon, lat, target_kmh, kmh, angle, steer_scale)
+        nxt = ego_step(ego_cfg, st, throttle, steer, brake, dt)
+        progress += math.hypot(nxt.x - st.x, nxt.y - st.y)
+        st = nxt
+        out_xy[k] = st.x, st.y
+        out_h[k] = st.heading
+    return out_xy, out_h
+
+
+def pid_control(lon: PID, lat: PID, target_kmh: float, speed_kmh: float, angle_rad: float,
+                steer_scale: float) -> tuple[float, float, float]:
+    """Throttle / steer / brake from the two PID controllers.
+
+    Longitudinal: u = PID(target - speed) in km/h; u > 0 is throttle, u < 0 brake (both clipped
+    to [0, 1]); a zero target holds the brake fully once nearly stopped. Lateral: PID on the
+    angle (rad) to the waypoint, in CARLA steer units, scaled by `steer_scale` to this ego's
+    steering range."""
+    u = lon.step(target_kmh - speed_kmh)
+    throttle = min(max(u, 0.0), 1.0)
+    brake = min(max(-u, 0.0), 1.0)
+    if target_kmh <= 0.0 and speed_kmh < 1.0:
+        throttle, brake = 0.0, 1.0
+    steer = min(max(lat.step(angle_rad) * steer_scale, -1.0), 1.0)
+    return throttle, steer, brake
+
+
+def predict_collisions(ego_xy: np.ndarray, ego_h: np.ndarray, ego_len: float, ego_wid: float,
+                       xy: np.ndarray, h: np.ndarray, length: np.ndarray, width: np.ndarray,
+                       inflate_m: np.ndarray) -> Forecast:
+    """Overlap of the ego's future boxes (F,) with each actor's (A, F); an actor's boxes (and
+    the ego's against it) grow by `inflate_m` (A,) on every side (the dangerous-agent 3 m rule
+    inflates by half of it on both)."""
+    if len(xy) == 0:
+        return Forecast(np.zeros(0, np.int64))
+    g = inflate_m[:, None]
+    hit = boxes_overlap(ego_xy[None], ego_h[None], ego_len + g, ego_wid + g, xy, h,
+                        length[:, None] + g, width[:, None] + g)
+    any_hit = hit.any(axis=1)
+    return Forecast(np.where(any_hit, np.argmax(hit, axis=1), -1))

@@ -1,0 +1,215 @@
+"""The expert driver: privileged world state in, control and a CoT record out, every step.
+
+    expert = Expert(world.map, route)
+    (throttle, steer, brake), cot = expert.step(world)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from expert.ahead import ahead_decision, find_ahead
+from expert.config import ExpertConfig
+from expert.cot import (
+    AheadDecision,
+    CollisionActor,
+    CoT,
+    FinalDecision,
+    PathClass,
+    ahead_target_kmh,
+    decide,
+)
+from expert.forecast import pid_control, predict_collisions, roll_actors, roll_ego
+from expert.formulas import collision_horizon_frames, first_waypoint_distance_m, safety_distance_m
+from expert.hazards import SafetyBox, SignalHazards
+from expert.pid import PID
+from expert.route_view import RouteView, to_ego
+from sim.actors import ActorTable
+from sim.ego import EgoConfig
+from sim.map import Map
+from sim.route import Route
+from sim.types import ActorKind, RoadOption
+
+_ACTOR = {ActorKind.VEHICLE: CollisionActor.VEHICLE,
+          ActorKind.PEDESTRIAN: CollisionActor.PEDESTRIAN,
+          ActorKind.BICYCLE: CollisionActor.BICYCLE}
+
+
+class Expert:
+    """The paper's rule-based expert (appendix A) following one route."""
+
+    def __init__(self, world_map: Map, route: Route, config: ExpertConfig | None = None,
+                 ego: EgoConfig | None = None):
+        self.map = world_map
+        self.cfg = config or ExpertConfig()
+        self.ego_cfg = ego or EgoConfig()
+        self.dt = 1.0 / self.cfg.fps
+        self.steer_scale = self.cfg.carla_max_steer_rad / self.ego_cfg.max_steer_rad
+        self.reset(route)
+
+    def reset(self, route: Route) -> None:
+        self.view = RouteView(route)
+        self.lon = PID(self.cfg.lon)
+        self.lat = PID(self.cfg.lat)
+        self.signals = SignalHazards(self.map, self.cfg)
+        self.previous_ahead: AheadDecision | None = None
+        self.streak: dict[int, int] = {}  # actor id -> consecutive predicted collisions
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    # ---- one step -------------------------------------------------------------------------
+    def step(self, world) -> tuple[tuple[float, float, float], CoT]:
+        """Control (throttle, steer, brake) and the CoT for the world's current state."""
+        cfg, e = self.cfg, world.ego
+        lt = self.map.lanes
+        self.view.update(e.xy)
+        table = world.actors()
+        accel, yaw_rate = self._motion(table)
+        kmh = e.speed * 3.6
+        half_len = self.ego_cfg.length_m / 2
+        # lights and stop signs
+        box = SafetyBox.ahead_of(e.xy, e.heading, half_len, self.ego_cfg.width_m,
+                                 safety_distance_m(kmh, cfg))
+        lanes_ahead = self._route_lanes(box.half[0] * 2 + 30.0)
+        light_hazard, light_state, sign_hazard = self.signals.check(
+            box, lanes_ahead, world.light_state, e.speed)
+        # ahead vehicle
+        others = slice(1, None)
+        vehicle = np.isin(table.kind[others], (ActorKind.VEHICLE, ActorKind.BICYCLE))
+        lane = world.ego_lane if world.ego_lane >= 0 else int(self.view.route.lanes[self.view.i])
+        limit_kmh = float(lt.speed_limit[lane]) * 3.6
+        ahead = find_ahead(self.view, table.xy[others], table.heading[others],
+                           table.speed[others], table.length[others], vehicle, e.speed,
+                           half_len, float(lt.width[lane]) / 2, cfg.ahead.search_m)
+        if ahead is not None:
+            decision = ahead_decision(
+                ahead, self.previous_ahead,
+                lambda d: ahead_target_kmh(d, limit_kmh, ahead.speed_mps * 3.6, cfg),
+                cfg.ahead)
+            self.previous_ahead = decision
+        else:
+            decision = AheadDecision.SPEED_LIMIT
+            self.previous_ahead = None
+        junction = world.ego_lane >= 0 and lt.junction[world.ego_lane] >= 0
+        command = RoadOption(int(self.view.route.options[self.view.i]))
+        d_wpt = first_waypoint_distance_m(kmh, cfg)
+        plan = self._plan(e.xy, e.heading, d_wpt)
+        cot = CoT(
+            light_hazard=light_hazard, light_state=light_state, stop_sign_hazard=sign_hazard,
+            collision_hazard=False, collision_actor=CollisionActor.NONE, collision_actor_id=-1,
+            junction=bool(junction), command=command, ahead_exists=ahead is not None,
+            ahead_decision=decision, final_decision=FinalDecision.SPEED_LIMIT,  # set below
+            path_class=plan[2], ego_speed_kmh=kmh, speed_limit_kmh=limit_kmh,
+            target_speed_kmh=0.0,
+            ahead_distance_m=ahead.gap_m if ahead else math.inf,
+            ahead_speed_kmh=ahead.speed_mps * 3.6 if ahead else 0.0,
+            ahead_rel_speed_kmh=-ahead.closing_mps * 3.6 if ahead else 0.0,
+            ahead_ttc_s=ahead.ttc_s if ahead else math.inf,
+            waypoints=plan[0], target_point=plan[1], **self._perception(table))
+        # collision forecast with the speed the ego would drive without hazards
+        _, free_kmh = decide(replace(cot, light_hazard=False, stop_sign_hazard=False), cfg)
+        hit_row = self._forecast(world, table, accel, yaw_rate, free_kmh)
+        if hit_row >= 0:
+            kind = ActorKind(int(table.kind[hit_row]))
+            cot = replace(cot, collision_hazard=True, collision_actor=_ACTOR[kind],
+                           collision_actor_id=int(table.id[hit_row]))
+        final, target_kmh = decide(cot, cfg)
+        cot = replace(cot, final_decision=final, target_speed_kmh=target_kmh)
+        # control: the first waypoint steers, the target speed drives
+        wx, wy = plan[0][0]
+        control = pid_control(self.lon, self.lat, target_kmh, kmh, math.atan2(wy, wx),
+                              self.steer_scale)
+        return control, cot
+
+    # ---- parts ------------------------------------------------------------------------------
+    def _route_lanes(self, ahead_m: float) -> np.ndarray:
+        lanes = self.view.route.lanes[self.view.span(ahead_m)]
+        _, first = np.unique(lanes, return_index=True)
+        return lanes[np.sort(first)]
+
+    def _plan(self, xy: np.ndarray, heading: float, d_wpt: float
+              ) -> tuple[np.ndarray, np.ndarray, PathClass]:
+        """Planned waypoints (10, 2) and target point (2,) in the ego frame, and the path class
+        of the stretch they cover."""
+        cfg, v = self.cfg, self.view
+        s0 = v.progress_m + d_wpt
+        s = s0 + cfg.waypoint_spacing_m * np.arange(cfg.n_waypoints)
+        wpts = to_ego(v.points_at(s), xy, heading)
+        target = to_ego(v.points_at(np.array([v.progress_m + cfg.target_point_m])), xy,
+                        heading)[0]
+        opts = v.route.options[v.span(d_wpt + cfg.n_waypoints * cfg.waypoint_spacing_m)]
+        if np.isin(opts, (RoadOption.CHANGELANELEFT, RoadOption.CHANGELANERIGHT)).any():
+            path = PathClass.LANE_CHANGE
+        elif np.isin(opts, (RoadOption.LEFT, RoadOption.RIGHT)).any():
+            path = PathClass.TURN
+        else:
+            path = PathClass.STRAIGHT
+        return wpts, target, path
+
+    def _motion(self, table: ActorTable) -> tuple[np.ndarray, np.ndarray]:
+        """Acceleration (N,) m/s^2 and yaw rate (N,) rad/s of every actor, from its change
+        since the last step (zero for actors seen for the first time)."""
+        n = len(table)
+        accel, yaw = np.zeros(n), np.zeros(n)
+        if self._prev is not None:
+            pid, ph, pv = self._prev
+            k = np.searchsorted(pid, table.id)
+            kc = np.minimum(k, len(pid) - 1)
+            seen = (k < len(pid)) & (pid[kc] == table.id) if len(pid) else np.zeros(n, bool)
+            dh = (table.heading - ph[kc] + np.pi) % (2 * np.pi) - np.pi
+            yaw = np.where(seen, dh / self.dt, 0.0)
+            accel = np.where(seen, (table.speed - pv[kc]) / self.dt, 0.0)
+        order = np.argsort(table.id)
+        self._prev = (table.id[order], table.heading[order], table.speed[order])
+        return accel, yaw
+
+    def _forecast(self, world, table: ActorTable, accel: np.ndarray, yaw_rate: np.ndarray,
+                  target_kmh: float) -> int:
+        """Row of the actor the ego is predicted to hit first (-1: none), updating the
+        dangerous-agent streaks."""
+        cfg, e = self.cfg, world.ego
+        rel = table.xy[1:] - e.xy
+        c, s = math.cos(e.heading), math.sin(e.heading)
+        ahead_x = rel[:, 0] * c + rel[:, 1] * s
+        near = np.hypot(rel[:, 0], rel[:, 1]) < cfg.forecast_radius_m
+        same_dir = np.cos(table.heading[1:] - e.heading) > math.cos(math.radians(45))
+        behind = (ahead_x < 0) & same_dir & (table.kind[1:] != ActorKind.PEDESTRIAN)
+        rows = 1 + np.flatnonzero(near & ~behind)
+        if len(rows) == 0:
+            self.streak = {}
+            return -1
+        frames = collision_horizon_frames(e.speed * 3.6, cfg)
+        ego_xy, ego_h = roll_ego(e, self.ego_cfg, self.view, self.lon, self.lat, target_kmh,
+                                 frames, self.dt, cfg, self.steer_scale)
+        xy, h = roll_actors(table.xy[rows], table.heading[rows], table.speed[rows], accel[rows],
+                            yaw_rate[rows], frames, self.dt)
+        ids = table.id[rows]
+        dangerous = np.array([self.streak.get(int(i), 0) > cfg.dangerous_after_frames
+                              for i in ids])
+        f = predict_collisions(ego_xy, ego_h, self.ego_cfg.length_m, self.ego_cfg.width_m, xy, h,
+                               table.length[rows], table.width[rows],
+                               np.where(dangerous, cfg.dangerous_distance_m, 0.0))
+        self.streak = {int(i): self.streak.get(int(i), 0) + 1 for i in ids[f.hit]}
+        if not f.hit.any():
+            return -1
+        first = np.where(f.hit, f.first_hit, np.iinfo(np.int64).max)
+        return int(rows[int(np.argmin(first))])
+
+    def _perception(self, table: ActorTable) -> dict:
+        """Every other actor within the forecast radius, in the ego frame."""
+        e_xy, e_h = table.xy[0], float(table.heading[0])
+        rel = to_ego(table.xy[1:], e_xy, e_h)
+        keep = np.hypot(rel[:, 0], rel[:, 1]) < self.cfg.forecast_radius_m
+        rows = 1 + np.flatnonzero(keep)
+        return {
+            "perception_kind": table.kind[rows].copy(), "perception_position": rel[keep],
+            "perception_size": np.stack([table.length[rows], table.width[rows],
+                                         table.height[rows]], axis=1),
+            "perception_yaw": (table.heading[rows] - e_h + np.pi) % (2 * np.pi) - np.pi,
+            "perception_speed": table.speed[rows].copy(),
+        }
+
+
+__all__ = ["Expert"]

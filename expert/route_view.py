@@ -1,0 +1,71 @@
+"""The ego's view of its dense route: progress, lanes ahead, points at arc lengths, frames."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.route import Route
+
+
+class RouteView:
+    """Tracks the ego's progress along a `Route` (M points) by arc length."""
+
+    def __init__(self, route: Route):
+        self.route = route
+        seg = np.hypot(*np.diff(route.points, axis=0).T)
+        self.s = np.concatenate([[0.0], np.cumsum(seg)])  # (M,) m
+        self.length = float(self.s[-1])
+        self.i = 0  # nearest route point so far
+        self._px = route.points[:, 0].tolist()
+        self._py = route.points[:, 1].tolist()
+        self._s = self.s.tolist()
+
+    def update(self, xy: np.ndarray, window: int = 40) -> None:
+        """Advance the nearest-point index (never backwards) from the ego position."""
+        lo, hi = self.i, min(self.i + window, len(self.s))
+        d = np.sum((self.route.points[lo:hi] - xy) ** 2, axis=1)
+        self.i = lo + int(np.argmin(d))
+
+    @property
+    def progress_m(self) -> float:
+        return float(self.s[self.i])
+
+    def point_at(self, s: float) -> tuple[float, float]:
+        """Route point at arc length s (m), clipped to the ends (pure Python, for rollouts)."""
+        ss = self._s
+        if s <= 0.0:
+            return self._px[0], self._py[0]
+        if s >= ss[-1]:
+            return self._px[-1], self._py[-1]
+        j = self._index(s)
+        f = (s - ss[j]) / max(ss[j + 1] - ss[j], 1e-9)
+        return (self._px[j] + f * (self._px[j + 1] - self._px[j]),
+                self._py[j] + f * (self._py[j + 1] - self._py[j]))
+
+    def _index(self, s: float) -> int:
+        ss = self._s
+        j = min(int(s), len(ss) - 2)  # points are about 1 m apart: start near s
+        while j > 0 and ss[j] > s:
+            j -= 1
+        while j < len(ss) - 2 and ss[j + 1] < s:
+            j += 1
+        return j
+
+    def points_at(self, s: np.ndarray) -> np.ndarray:
+        """Route points (N, 2) at arc lengths s (N,) m (clipped)."""
+        p = self.route.points
+        return np.stack([np.interp(s, self.s, p[:, 0]), np.interp(s, self.s, p[:, 1])], axis=1)
+
+    def span(self, ahead_m: float) -> slice:
+        """Route point indices from the ego to `ahead_m` metres ahead."""
+        j = int(np.searchsorted(self.s, self.s[self.i] + ahead_m))
+        return slice(self.i, min(j + 1, len(self.s)))
+
+
+def to_ego(points: np.ndarray, ego_xy: np.ndarray, ego_heading: float) -> np.ndarray:
+    """World points (N, 2) into the ego frame (x forward, y right), m."""
+    c, s = math.cos(ego_heading), math.sin(ego_heading)
+    d = points - ego_xy
+    return np.stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c], axis=1)
