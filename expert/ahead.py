@@ -61,16 +61,17 @@ def find_ahead(view: RouteView, xy: np.ndarray, heading: np.ndarray, speed: np.n
     return Ahead(int(cand[k]), g, v_along, closing, ttc)
 
 
-def ahead_decision(a: Ahead, previous: AheadDecision | None, target_kmh_of,
-                   th: AheadThresholds) -> AheadDecision:
+def ahead_decision(a: Ahead, previous: tuple[AheadDecision, bool] | None, target_kmh_of,
+                   th: AheadThresholds) -> tuple[AheadDecision, bool]:
     """The paper's five-way ahead decision.
 
     Distance decides when the gap is below `distance_mode_m`, or below `distance_mode_close_m`
     while the speed difference is under `distance_mode_dv_mps`; otherwise time-to-collision.
-    The interval of `previous` is widened by the hysteresis margin. When both the resulting
+    `previous` is last step's (decision, distance mode): when the mode is the same, the
+    previous decision's interval is widened by the hysteresis margin. When both the resulting
     target speed (`target_kmh_of(decision)`) and the ahead vehicle's speed are below
     `near_static_kmh`, the decision becomes a near-static approach (a brake when already
-    closer than `near_static_min_gap_m`).
+    closer than `near_static_min_gap_m`). Returns (decision, distance mode).
     """
     distance_mode = a.gap_m < th.distance_mode_m or (
         a.gap_m < th.distance_mode_close_m and abs(a.closing_mps) < th.distance_mode_dv_mps)
@@ -79,9 +80,10 @@ def ahead_decision(a: Ahead, previous: AheadDecision | None, target_kmh_of,
     else:
         x, bounds = a.ttc_s, (th.brake_ttc_s, th.slow_down_ttc_s, th.follow_ttc_s)
         margin = th.hysteresis_s
-    decision = _level(x, bounds, previous, margin)
+    prev = previous[0] if previous is not None and previous[1] == distance_mode else None
+    decision = _level(x, bounds, prev, margin)
     if not distance_mode and decision == AheadDecision.SPEED_LIMIT:
-        reach = th.follow_gap_m + (th.hysteresis_m if previous == AheadDecision.FOLLOW_AHEAD
+        reach = th.follow_gap_m + (th.hysteresis_m if prev == AheadDecision.FOLLOW_AHEAD
                                    else 0.0)
         if a.gap_m < reach:
             decision = AheadDecision.FOLLOW_AHEAD
@@ -89,7 +91,7 @@ def ahead_decision(a: Ahead, previous: AheadDecision | None, target_kmh_of,
     if target_kmh_of(decision) < th.near_static_kmh and ahead_kmh < th.near_static_kmh:
         decision = (AheadDecision.NEAR_STATIC_APPROACH if a.gap_m >= th.near_static_min_gap_m
                     else AheadDecision.BRAKE)
-    return decision
+    return decision, distance_mode
 
 
 def _level(x: float, bounds: tuple[float, float, float], previous: AheadDecision | None,

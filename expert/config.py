@@ -25,19 +25,22 @@ class AheadThresholds:
     distance_mode_m: float = 5.0
     distance_mode_close_m: float = 10.0
     distance_mode_dv_mps: float = 3.0
-    brake_m: float = 2.5
-    slow_down_m: float = 4.0
-    follow_m: float = 8.0
+    brake_m: float = 3.0
+    slow_down_m: float = 6.0
+    follow_m: float = 10.0  # distance mode only applies below 10 m: there it always follows
     brake_ttc_s: float = 1.5
     slow_down_ttc_s: float = 3.0
     follow_ttc_s: float = 6.0
     follow_gap_m: float = 25.0
     hysteresis_m: float = 1.0
-    hysteresis_s: float = 0.5
+    hysteresis_s: float = 1.5
     near_static_kmh: float = 5.0  # both ego target and ahead speed below: near-static approach
     near_static_target_kmh: float = 10.0
     near_static_min_gap_m: float = 6.0  # closer than this a near-static approach brakes
     slow_down_factor: float = 0.5  # slow down: this share of the ahead vehicle's speed
+    follow_min_gap_m: float = 5.0  # following aims for this gap plus the time gap (ours)
+    follow_time_gap_s: float = 1.5
+    follow_gain_kmh_per_m: float = 1.0
     search_m: float = 50.0  # how far along the route an ahead vehicle is looked for
 
 
@@ -78,8 +81,6 @@ class ExpertConfig:
     cautious_turn_kmh: float = 30.0
     # stop signs: a stop counts below this speed (the leaderboard's threshold)
     full_stop_mps: float = 0.1
-    # yellow lights: a hazard only while the ego can still stop at this deceleration (ours)
-    yellow_comfort_decel_mps2: float = 3.0
     # PID controllers; their steer output is in CARLA units (1 = CARLA's ~70 degree wheel lock),
     # converted to this ego's steer range (ours)
     carla_max_steer_rad: float = 1.22

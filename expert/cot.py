@@ -98,13 +98,20 @@ DEFAULT = ExpertConfig()
 
 
 def ahead_target_kmh(decision: AheadDecision, speed_limit_kmh: float, ahead_speed_kmh: float,
-                     cfg: ExpertConfig = DEFAULT) -> float:
-    """Target speed (km/h) of each ahead decision: the limit; the ahead vehicle's speed; a share
-    of it; the near-static approach speed; zero."""
+                     ahead_distance_m: float, cfg: ExpertConfig = DEFAULT) -> float:
+    """Target speed (km/h) of each ahead decision: the limit; following: the ahead vehicle's
+    speed corrected towards a gap of `follow_min_gap_m + follow_time_gap_s * speed` by
+    `follow_gain_kmh_per_m` per metre of error (so following converges instead of switching
+    between braking and the limit); slow down: a share of the ahead speed; the near-static
+    approach speed; zero for braking. Never above the limit."""
+    th = cfg.ahead
     if decision == AheadDecision.SPEED_LIMIT:
         return speed_limit_kmh
     if decision == AheadDecision.FOLLOW_AHEAD:
-        return min(max(ahead_speed_kmh, 0.0), speed_limit_kmh)
+        v = max(ahead_speed_kmh, 0.0)
+        desired = th.follow_min_gap_m + th.follow_time_gap_s * v / 3.6
+        target = v + th.follow_gain_kmh_per_m * (ahead_distance_m - desired)
+        return min(max(target, 0.0), speed_limit_kmh)
     if decision == AheadDecision.SLOW_DOWN:
         return min(cfg.ahead.slow_down_factor * max(ahead_speed_kmh, 0.0), speed_limit_kmh)
     if decision == AheadDecision.NEAR_STATIC_APPROACH:
@@ -123,7 +130,8 @@ def decide(cot: CoT, cfg: ExpertConfig = DEFAULT) -> tuple[FinalDecision, float]
         return FinalDecision.BRAKE, 0.0
     ahead = cot.ahead_decision if cot.ahead_exists else AheadDecision.SPEED_LIMIT
     final = _FROM_AHEAD[AheadDecision(ahead)]
-    speed = ahead_target_kmh(AheadDecision(ahead), cot.speed_limit_kmh, cot.ahead_speed_kmh, cfg)
+    speed = ahead_target_kmh(AheadDecision(ahead), cot.speed_limit_kmh, cot.ahead_speed_kmh,
+                             cot.ahead_distance_m, cfg)
     turning = cot.command in (RoadOption.LEFT, RoadOption.RIGHT)
     if cot.junction and turning and speed > cfg.cautious_turn_kmh:
         return FinalDecision.CAUTIOUS_TURN, cfg.cautious_turn_kmh

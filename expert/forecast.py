@@ -18,6 +18,7 @@ from sim.ego import EgoConfig, EgoState, ego_step
 from sim.geometry import boxes_overlap
 
 MAX_CURVATURE = 0.3  # 1/m: no actor is forecast to turn tighter than this
+BRAKE_PER_U = 5.0  # longitudinal PID output per unit of brake
 
 
 @dataclass(frozen=True)
@@ -82,13 +83,14 @@ def pid_control(lon: PID, lat: PID, target_kmh: float, speed_kmh: float, angle_r
                 steer_scale: float) -> tuple[float, float, float]:
     """Throttle / steer / brake from the two PID controllers.
 
-    Longitudinal: u = PID(target - speed) in km/h; u > 0 is throttle, u < 0 brake (both clipped
-    to [0, 1]); a zero target holds the brake fully once nearly stopped. Lateral: PID on the
-    angle (rad) to the waypoint, in CARLA steer units, scaled by `steer_scale` to this ego's
-    steering range."""
+    Longitudinal: u = PID(target - speed) in km/h; u > 0 is throttle (clipped to [0, 1]),
+    u < 0 brakes with -u / BRAKE_PER_U (the paper gives the gains, not the brake mapping: ours,
+    so that 5 km/h over the target brakes at 0.3 and a stop from town speed brakes fully); a
+    zero target holds the brake fully once nearly stopped. Lateral: PID on the angle (rad) to
+    the waypoint, in CARLA steer units, scaled by `steer_scale` to this ego's steering range."""
     u = lon.step(target_kmh - speed_kmh)
     throttle = min(max(u, 0.0), 1.0)
-    brake = min(max(-u, 0.0), 1.0)
+    brake = min(max(-u / BRAKE_PER_U, 0.0), 1.0)
     if target_kmh <= 0.0 and speed_kmh < 1.0:
         throttle, brake = 0.0, 1.0
     steer = min(max(lat.step(angle_rad) * steer_scale, -1.0), 1.0)

@@ -1,9 +1,12 @@
 """Light and stop-sign hazards: a safety box of dynamic length in front of the ego, tested for
 overlap with the trigger volumes of the lights and stop signs on the lanes the route drives.
 
-Yellow: a yellow light is a hazard only while the ego can still stop before its stop line at a
-comfortable deceleration (`yellow_comfort_decel_mps2`). Braking later than that would leave
-the ego standing in the junction or need a harsh stop; the leaderboard only penalises red.
+Yellow: a yellow light is treated as red while the ego can still stop before its stop line at
+the paper's maximum braking (|a_brake_max| = 5 m/s^2), and ignored once it cannot: from inside
+that distance the ego clears the line before the yellow ends (3 s cover the stopping distance
+up to well over 100 km/h), while braking would leave it standing in the junction. Treating a
+yellow the ego could stop for as "go" instead risks arriving after it turned red, which the
+leaderboard penalises.
 Stop signs: a sign stays a hazard until the ego has come to a full stop (below `full_stop_mps`)
 while its safety box overlaps the sign's trigger volume; after that it is cleared until the
 route leaves the sign's lane.
@@ -84,6 +87,6 @@ class SignalHazards:
         return light_hazard, relevant, sign_hazard
 
     def _can_stop(self, line_xy: np.ndarray, front: np.ndarray, speed_mps: float) -> bool:
-        """Whether the ego stops before the line at the comfortable deceleration."""
+        """Whether the ego can stop before the line braking at |a_brake_max|."""
         dist = float(np.linalg.norm(line_xy - front))
-        return speed_mps * speed_mps / (2 * self.cfg.yellow_comfort_decel_mps2) < dist
+        return speed_mps * speed_mps / (2 * abs(self.cfg.brake_max_mps2)) < dist

@@ -38,6 +38,9 @@ _ACTOR = {ActorKind.VEHICLE: CollisionActor.VEHICLE,
           ActorKind.BICYCLE: CollisionActor.BICYCLE}
 
 
+MOVING_MPS = 0.5
+
+
 class Expert:
     """The paper's rule-based expert (appendix A) following one route."""
 
@@ -55,7 +58,7 @@ class Expert:
         self.lon = PID(self.cfg.lon)
         self.lat = PID(self.cfg.lat)
         self.signals = SignalHazards(self.map, self.cfg)
-        self.previous_ahead: AheadDecision | None = None
+        self.previous_ahead: tuple[AheadDecision, bool] | None = None
         self.streak: dict[int, int] = {}  # actor id -> consecutive predicted collisions
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -84,11 +87,11 @@ class Expert:
                            table.speed[others], table.length[others], vehicle, e.speed,
                            half_len, float(lt.width[lane]) / 2, cfg.ahead.search_m)
         if ahead is not None:
-            decision = ahead_decision(
+            self.previous_ahead = ahead_decision(
                 ahead, self.previous_ahead,
-                lambda d: ahead_target_kmh(d, limit_kmh, ahead.speed_mps * 3.6, cfg),
-                cfg.ahead)
-            self.previous_ahead = decision
+                lambda d: ahead_target_kmh(d, limit_kmh, ahead.speed_mps * 3.6, ahead.gap_m,
+                                           cfg), cfg.ahead)
+            decision = self.previous_ahead[0]
         else:
             decision = AheadDecision.SPEED_LIMIT
             self.previous_ahead = None
@@ -186,8 +189,11 @@ class Expert:
         xy, h = roll_actors(table.xy[rows], table.heading[rows], table.speed[rows], accel[rows],
                             yaw_rate[rows], frames, self.dt)
         ids = table.id[rows]
+        # the 3 m rule holds for moving dangerous agents: a stopped one only blocks by overlap
+        # (otherwise an agent standing within 3 m, e.g. one that stopped for the ego, would
+        # hold the ego forever)
         dangerous = np.array([self.streak.get(int(i), 0) > cfg.dangerous_after_frames
-                              for i in ids])
+                              for i in ids], bool) & (table.speed[rows] > MOVING_MPS)
         f = predict_collisions(ego_xy, ego_h, self.ego_cfg.length_m, self.ego_cfg.width_m, xy, h,
                                table.length[rows], table.width[rows],
                                np.where(dangerous, cfg.dangerous_distance_m, 0.0))

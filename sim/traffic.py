@@ -33,6 +33,7 @@ RED, YELLOW = int(LightState.RED), int(LightState.YELLOW)
 SPLIT_M = 10.0  # how far sibling connectors stay too close to ignore each other (m)
 MAX_SIBLINGS = 4
 TRUCK_MIN_LIMIT_MPS = 60 / 3.6
+PATIENCE_RANK = 10  # added to the rank of a vehicle that ran out of patience
 FULL_STOP_MPS = 0.1  # a stop at a stop sign counts below this speed (the leaderboard's)
 FAR = 1e4
 
@@ -52,6 +53,7 @@ class TrafficConfig:
     request_time_s: float = 3.5  # ask a junction for passage this long before the stop line
     request_min_m: float = 12.0
     yield_time_s: float = 6.0  # lower-ranked movements wait for traffic this close in time
+    patience_s: float = 10.0  # after waiting this long at its line a vehicle goes first
     lat_speed_mps: float = 1.0  # lateral speed while changing lanes
     lane_change_every_s: float = 4.0
     truck_share: float = 0.08
@@ -401,7 +403,7 @@ class Traffic:
         ask &= gap >= hold_gap - 0.5  # first in line
         ask_rows = np.flatnonzero(ask)
         if len(ask_rows):
-            self._grant(ask_rows, occ_lane, first_rear, may_go)
+            self._grant(ask_rows, occ_lane, first_rear, may_go, t)
         hold = entering & ~self.granted & (hold_gap < gap)
         gap = np.where(hold, hold_gap, gap)
         v_lead = np.where(hold, 0.0, v_lead)
@@ -432,13 +434,15 @@ class Traffic:
         self._update_pose()
 
     def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, first_rear: np.ndarray,
-               may_go: np.ndarray) -> None:
+               may_go: np.ndarray, t: float) -> None:
         """Give junction passage to requesters whose movement is clear, best rank first.
 
         Clear: no conflicting connector holds an occupant or a grant, the exit lane has room
         for the vehicle, and no higher-ranked vehicle allowed to go (`may_go` (T,)) will reach
-        a conflicting connector within `yield_time_s`. Requesters are served by priority, then
-        by how long they waited; each grant blocks the later requesters it conflicts with.
+        a conflicting connector within `yield_time_s`. A vehicle that has waited at its line
+        longer than `patience_s` outranks everyone (major-road traffic lets it in, so a busy
+        road cannot starve a side road). Requesters are served by rank, then by how long they
+        waited; each grant blocks the later requesters it conflicts with.
         """
         lt = self.lt
         conn = self.path[ask, 1]
@@ -451,14 +455,16 @@ class Traffic:
         # connector before it could clear the junction (a minor road yields to the major one)
         coming = np.flatnonzero(self.entry & ~self.granted & may_go & (
             self.hold - self.s - self.half < self.cfg.yield_time_s * np.maximum(self.v, 0.5)))
+        rank = lt.priority[conn] + np.where(t - self.wait_since[ask] > self.cfg.patience_s,
+                                            PATIENCE_RANK, 0)
         if len(coming) and free.any():
             c_conn = self.path[coming, 1]
-            outranked = lt.priority[c_conn][None, :] > lt.priority[conn][:, None]
+            outranked = lt.priority[c_conn][None, :] > rank[:, None]
             free &= ~(lt.conflict[conn][:, c_conn] & outranked).any(axis=1)
         if not free.any():
             return
-        ask, conn = ask[free], conn[free]
-        order = np.lexsort((self.wait_since[ask], -lt.priority[conn]))
+        ask, conn, rank = ask[free], conn[free], rank[free]
+        order = np.lexsort((self.wait_since[ask], -rank))
         granted: list[int] = []
         for r in order.tolist():
             c = conn[r]

@@ -4,6 +4,7 @@ stepped at a fixed 20 Hz. Every random draw comes from one generator seeded per 
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -45,7 +46,9 @@ class World:
         self.traffic = Traffic(self.map, config.traffic)
         self.dt = DT
         self._ego_half = np.array([config.ego.length_m / 2])
-        self._ego_r = np.array([config.ego.width_m / 2 + 0.2])
+        reach = (config.ego.length_m - config.ego.width_m) / 2
+        self._ego_disc_offsets = np.array([reach, 0.0, -reach])
+        self._ego_r = np.full(3, config.ego.width_m / 2 + 0.2)
         self._empty = np.zeros(0)
 
     def reset(self, seed: int, ego_xy: np.ndarray, ego_heading: float, ego_speed: float = 0.0
@@ -141,7 +144,10 @@ class World:
         # on a lane outside junctions the ego is already seen as an occupant of that lane
         ego_free = not on_lane or self.map.lanes.junction[self.ego_lane] >= 0 or abs(
             self.ego_d) > 1.0
-        z = np.concatenate([[complex(e.x, e.y)] if ego_free else [],
+        # the ego's body as three discs along its length (front, middle, rear)
+        ego_z = complex(e.x, e.y) + self._ego_disc_offsets * complex(math.cos(e.heading),
+                                                                     math.sin(e.heading))
+        z = np.concatenate([ego_z if ego_free else self._empty,
                             sc.xy[:, 0] + 1j * sc.xy[:, 1], w.xy[road, 0] + 1j * w.xy[road, 1]])
         return {
             "lane": np.array([self.ego_lane] if on_lane else [], np.int64),
