@@ -75,7 +75,7 @@ class TopDownRenderer:
         for (a, b), cw in zip(g.edges, g.edge_crosswalk, strict=True):
             if cw < 0:  # sidewalk edges, corners included: a band with round joints
                 self._line(img, g.nodes[[a, b]], BGR["sidewalk"],
-                           max(int(round(width * self.px_per_m)), 1))
+                           max(round(width * self.px_per_m), 1))
         for j in m.junctions:
             self._poly(img, j.polygon, BGR["junction"])
         colour = {LaneKind.DRIVING: BGR["road"], LaneKind.BIKE: BGR["bike"],
