@@ -37,7 +37,8 @@ def find_ahead(view: RouteView, xy: np.ndarray, heading: np.ndarray, speed: np.n
     route ahead and that drive along it (within 45 degrees); the nearest by route distance."""
     sl = view.span(search_m + 10.0)
     pts = view.route.points[sl]
-    cand = np.flatnonzero(is_vehicle)
+    ego_xy = view.route.points[view.i]
+    cand = np.flatnonzero(is_vehicle & (np.sum((xy - ego_xy) ** 2, axis=1) < (search_m + 15) ** 2))
     if len(cand) == 0 or len(pts) < 2:
         return None
     d2 = np.sum((xy[cand, None, :] - pts[None]) ** 2, axis=2)  # (C, P)

@@ -14,7 +14,7 @@ from expert.config import ExpertConfig
 from expert.formulas import first_waypoint_distance_m
 from expert.pid import PID
 from expert.route_view import RouteView
-from sim.ego import EgoConfig, EgoState, ego_step
+from sim.ego import EgoConfig, EgoState, bicycle_step
 from sim.geometry import boxes_overlap
 
 MAX_CURVATURE = 0.3  # 1/m: no actor is forecast to turn tighter than this
@@ -61,22 +61,19 @@ def roll_ego(state: EgoState, ego_cfg: EgoConfig, view: RouteView, lon: PID, lat
     route (first waypoint at the speed-dependent distance). Returns positions (F, 2) and
     headings (F,) at frames 1..F."""
     lon, lat = lon.copy(), lat.copy()
-    st = state
+    x, y, h, v = state.x, state.y, state.heading, state.speed
     progress = view.progress_m
-    out_xy = np.empty((frames, 2))
-    out_h = np.empty(frames)
+    out = np.empty((frames, 3))
     for k in range(frames):
-        kmh = st.speed * 3.6
+        kmh = v * 3.6
         wx, wy = view.point_at(progress + first_waypoint_distance_m(kmh, cfg))
-        angle = math.atan2(wy - st.y, wx - st.x) - st.heading
-        angle = (angle + math.pi) % (2 * math.pi) - math.pi
+        angle = (math.atan2(wy - y, wx - x) - h + math.pi) % (2 * math.pi) - math.pi
         throttle, steer, brake = pid_control(lon, lat, target_kmh, kmh, angle, steer_scale)
-        nxt = ego_step(ego_cfg, st, throttle, steer, brake, dt)
-        progress += math.hypot(nxt.x - st.x, nxt.y - st.y)
-        st = nxt
-        out_xy[k] = st.x, st.y
-        out_h[k] = st.heading
-    return out_xy, out_h
+        x0, y0 = x, y
+        x, y, h, v, _ = bicycle_step(ego_cfg, x, y, h, v, throttle, steer, brake, dt)
+        progress += math.hypot(x - x0, y - y0)
+        out[k] = x, y, h
+    return out[:, :2], out[:, 2]
 
 
 def pid_control(lon: PID, lat: PID, target_kmh: float, speed_kmh: float, angle_rad: float,
@@ -103,10 +100,18 @@ def predict_collisions(ego_xy: np.ndarray, ego_h: np.ndarray, ego_len: float, eg
     """Overlap of the ego's future boxes (F,) with each actor's (A, F); an actor's boxes (and
     the ego's against it) grow by `inflate_m` (A,) on every side (the dangerous-agent 3 m rule
     inflates by half of it on both)."""
+    first = np.full(len(xy), -1, np.int64)
     if len(xy) == 0:
-        return Forecast(np.zeros(0, np.int64))
-    g = inflate_m[:, None]
-    hit = boxes_overlap(ego_xy[None], ego_h[None], ego_len + g, ego_wid + g, xy, h,
-                        length[:, None] + g, width[:, None] + g)
+        return Forecast(first)
+    # broad phase: only actors whose bounding circle comes near the ego's at some frame
+    reach = 0.5 * (np.hypot(ego_len, ego_wid) + np.hypot(length, width)) + inflate_m
+    d2 = np.sum((xy - ego_xy[None]) ** 2, axis=2)  # (A, F)
+    near = np.flatnonzero((d2 < reach[:, None] ** 2).any(axis=1))
+    if len(near) == 0:
+        return Forecast(first)
+    g = inflate_m[near, None]
+    hit = boxes_overlap(ego_xy[None], ego_h[None], ego_len + g, ego_wid + g, xy[near], h[near],
+                        length[near, None] + g, width[near, None] + g)
     any_hit = hit.any(axis=1)
-    return Forecast(np.where(any_hit, np.argmax(hit, axis=1), -1))
+    first[near] = np.where(any_hit, np.argmax(hit, axis=1), -1)
+    return Forecast(first)

@@ -13,14 +13,20 @@ class PID:
     def __init__(self, gains: PIDGains):
         self.g = gains
         self.window: deque[float] = deque(maxlen=gains.buffer)
+        self.total = 0.0  # running sum of the window
 
     def step(self, error: float) -> float:
-        prev = self.window[-1] if self.window else error
-        self.window.append(error)
-        integral = sum(self.window) / len(self.window)
-        return self.g.kp * error + self.g.ki * integral + self.g.kd * (error - prev)
+        w = self.window
+        prev = w[-1] if w else error
+        if len(w) == w.maxlen:
+            self.total -= w[0]
+        w.append(error)
+        self.total += error
+        g = self.g
+        return g.kp * error + g.ki * self.total / len(w) + g.kd * (error - prev)
 
     def copy(self) -> PID:
         other = PID(self.g)
         other.window.extend(self.window)
+        other.total = self.total
         return other

@@ -12,6 +12,7 @@ frame is a positive heading change):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,21 +58,29 @@ def longitudinal_accel(cfg: EgoConfig, speed: float, throttle: float, brake: flo
     return engine - brake * cfg.brake_max_mps2 - resist
 
 
+def bicycle_step(cfg: EgoConfig, x: float, y: float, heading: float, speed: float,
+                 throttle: float, steer: float, brake: float, dt: float
+                 ) -> tuple[float, float, float, float, float]:
+    """One step of the kinematic bicycle on plain floats (controls already in range).
+
+    Returns x, y (m), heading (rad, wrapped), speed (m/s), yaw rate (rad/s)."""
+    v_new = max(speed + longitudinal_accel(cfg, speed, throttle, brake) * dt, 0.0)
+    v_mid = 0.5 * (speed + v_new)
+    beta = math.atan(cfg.rear_to_cg_m / cfg.wheelbase_m * math.tan(steer * cfg.max_steer_rad))
+    yaw_rate = v_mid / cfg.rear_to_cg_m * math.sin(beta)
+    h_mid = heading + 0.5 * yaw_rate * dt
+    x += v_mid * math.cos(h_mid + beta) * dt
+    y += v_mid * math.sin(h_mid + beta) * dt
+    heading = (heading + yaw_rate * dt + math.pi) % (2 * math.pi) - math.pi
+    return x, y, heading, v_new, yaw_rate
+
+
 def ego_step(cfg: EgoConfig, st: EgoState, throttle: float, steer: float, brake: float,
              dt: float) -> EgoState:
     """Advance the ego by dt (s). Controls are clipped to their ranges."""
-    throttle = min(max(throttle, 0.0), 1.0)
-    brake = min(max(brake, 0.0), 1.0)
-    steer = min(max(steer, -1.0), 1.0)
-    a = longitudinal_accel(cfg, st.speed, throttle, brake)
-    v_new = max(st.speed + a * dt, 0.0)
-    v_mid = 0.5 * (st.speed + v_new)
-    delta = steer * cfg.max_steer_rad
-    beta = np.arctan(cfg.rear_to_cg_m / cfg.wheelbase_m * np.tan(delta))
-    yaw_rate = v_mid / cfg.rear_to_cg_m * np.sin(beta)
-    h_mid = st.heading + 0.5 * yaw_rate * dt
-    x = st.x + v_mid * np.cos(h_mid + beta) * dt
-    y = st.y + v_mid * np.sin(h_mid + beta) * dt
-    heading = (st.heading + yaw_rate * dt + np.pi) % (2 * np.pi) - np.pi
-    return EgoState(float(x), float(y), float(heading), float(v_new),
-                    float((v_new - st.speed) / dt), float(yaw_rate))
+    throttle = min(max(float(throttle), 0.0), 1.0)
+    brake = min(max(float(brake), 0.0), 1.0)
+    steer = min(max(float(steer), -1.0), 1.0)
+    x, y, h, v, yaw_rate = bicycle_step(cfg, st.x, st.y, st.heading, st.speed, throttle, steer,
+                                        brake, dt)
+    return EgoState(x, y, h, v, (v - st.speed) / dt, yaw_rate)
