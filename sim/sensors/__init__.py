@@ -1,0 +1,1 @@
+"""Sensors: pure functions of a world snapshot (`Scene`) and a sensor spec."""

@@ -1,0 +1,331 @@
+"""The camera rasteriser: a pure function of a `Scene` and a `CameraSpec`.
+
+Per camera:
+1. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
+   is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
+   distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient) above
+   the horizon; the ground's depth and the sky mask depend on the spec only and are cached;
+2. faces (boxes' quads, lamp and sign octagons): one vectorised pass transforms every face of
+   the scene into the camera frame, drops back faces and faces outside the frustum or beyond
+   `far_m`, clips the few that cross the near plane (z = NEAR_M, Sutherland-Hodgman) or leave a
+   wide guard band, projects them and fills them far to near (painter's order by each object's
+   footprint distance, then by part rank) with `cv2.fillConvexPoly`;
+3. depth (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids
+   come from the same pass; fog blends with depth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sim.sensors.camera import CameraSpec
+from sim.sensors.scene import FaceSet, Scene
+from sim.sensors.semantic import SemanticClass
+
+NEAR_M = 0.1
+SKY_DEPTH_M = 1000.0  # CARLA's depth camera far value
+MIP_DEPTH_M = 25.0  # ground rows farther than this sample the 1/4 resolution texture
+SHIFT = 4  # fixed-point bits for OpenCV drawing
+GUARD = 8000.0  # px: projected vertices beyond this band around the image get clipped in 2D
+
+
+@dataclass(frozen=True)
+class Look:
+    """How the scene is lit and what the air does (the weather module produces one).
+
+    ambient: 0..1 multiplies every non-emissive colour (1 = noon daylight);
+    sky_top / sky_bottom: RGB of the sky gradient at the top of the image / at the horizon;
+    fog_distance_m: e-folding distance of fog (inf: none), fog_rgb its colour;
+    road_darkening: 0..1 darkens the ground (wet roads);
+    night: lamps (traffic lights, head / tail lights) stay lit at full brightness while the
+    rest follows `ambient` (emissive faces ignore ambient at any time).
+    """
+
+    ambient: float = 1.0
+    sky_top: tuple[int, int, int] = (95, 145, 215)
+    sky_bottom: tuple[int, int, int] = (200, 220, 240)
+    fog_distance_m: float = math.inf
+    fog_rgb: tuple[int, int, int] = (190, 195, 200)
+    road_darkening: float = 0.0
+    night: bool = False
+
+
+DEFAULT_LOOK = Look()
+
+
+@dataclass(frozen=True)
+class CameraImage:
+    """One camera's images: rgb (H, W, 3) uint8 RGB; depth (H, W) float32 optical-axis depth
+    in metres (sky SKY_DEPTH_M); semantic (H, W) uint8 SemanticClass ids. depth / semantic
+    are None when not requested."""
+
+    rgb: np.ndarray
+    depth: np.ndarray | None
+    semantic: np.ndarray | None
+
+
+# ---- per-spec constants -------------------------------------------------------------------
+@dataclass(frozen=True)
+class _SpecConst:
+    K: np.ndarray
+    ground_depth: np.ndarray  # (H, W) float32 optical z of the ground, SKY_DEPTH_M for sky
+    ground_mask: np.ndarray  # (H, W) bool
+    row_ground: int  # first row holding any ground pixel
+    row_all_ground: int  # first row from which every pixel is ground
+    row_mip: int  # rows [row_ground, row_mip) use the low-res texture
+    haze_rows: tuple[int, int]
+    haze_alpha: np.ndarray  # (rows, W, 1) float32 blend towards the horizon colour
+
+
+_SPEC_CACHE: dict[CameraSpec, _SpecConst] = {}
+_SKY_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
+    hit = _SPEC_CACHE.get(spec)
+    if hit is not None:
+        return hit
+    W, H = spec.width, spec.height
+    K = spec.intrinsics()
+    c2e = spec.cam_to_ego()
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    dz = rays @ c2e[2, :3]  # ego-z component of each ray (optical z = 1)
+    mask = dz < -1e-9
+    with np.errstate(divide="ignore"):
+        t = np.where(mask, -spec.z / np.where(mask, dz, -1.0), SKY_DEPTH_M)
+    depth = np.minimum(t, SKY_DEPTH_M).astype(np.float32)
+    rows_any = np.flatnonzero(mask.any(1))
+    rows_all = np.flatnonzero(mask.all(1))
+    r_g = int(rows_any[0]) if len(rows_any) else H
+    r_a = int(rows_all[0]) if len(rows_all) else H
+    near_rows = np.flatnonzero(np.where(mask, depth, 0).max(1) < MIP_DEPTH_M)
+    r_mip = max(int(near_rows[near_rows >= r_g][0]) if (near_rows >= r_g).any() else H, r_g)
+    haze0 = 0.5 * far_m
+    far_rows = np.flatnonzero((mask & (depth > haze0)).any(1))
+    h0, h1 = (int(far_rows[0]), int(far_rows[-1]) + 1) if len(far_rows) else (r_g, r_g)
+    a = np.clip((depth[h0:h1] - haze0) / (far_m - haze0), 0.0, 1.0) * mask[h0:h1]
+    sc = _SpecConst(K, depth, mask, r_g, r_a, r_mip, (h0, h1),
+                    (0.85 * a).astype(np.float32)[..., None])
+    _SPEC_CACHE[spec] = sc
+    return sc
+
+
+def _sky(spec: CameraSpec, look: Look, row_horizon: int) -> np.ndarray:
+    key = (spec.width, spec.height, look.sky_top, look.sky_bottom, row_horizon)
+    hit = _SKY_CACHE.get(key)
+    if hit is None:
+        t = np.clip(np.arange(spec.height) / max(row_horizon, 1), 0.0, 1.0)[:, None]
+        col = (1 - t) * np.asarray(look.sky_top, float) + t * np.asarray(look.sky_bottom, float)
+        hit = np.ascontiguousarray(np.broadcast_to(col[:, None, :].astype(np.uint8),
+                                                   (spec.height, spec.width, 3)))
+        _SKY_CACHE[key] = hit
+    return hit
+
+
+# ---- clipping -----------------------------------------------------------------------------
+def clip_polygon(poly: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman against one plane: keep the part of a convex polygon `poly` (k, D)
+    whose signed plane distances `dist` (k,) are >= 0. Returns (m, D), m may be 0."""
+    out = []
+    k = len(poly)
+    for i in range(k):
+        j = (i + 1) % k
+        a, b = dist[i], dist[j]
+        if a >= 0:
+            out.append(poly[i])
+        if (a >= 0) != (b >= 0):
+            out.append(poly[i] + (poly[j] - poly[i]) * (a / (a - b)))
+    return np.array(out).reshape(-1, poly.shape[1])
+
+
+def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
+    """Clip a convex polygon (k, 3) in the camera frame to z >= near."""
+    return clip_polygon(poly_cam, poly_cam[:, 2] - near)
+
+
+def clip_rect(poly_px: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Clip a convex polygon of pixels (k, D >= 2) to lo <= (u, v) <= hi."""
+    for ax in (0, 1):
+        if len(poly_px) == 0:
+            break
+        poly_px = clip_polygon(poly_px, poly_px[:, ax] - lo[ax])
+        if len(poly_px):
+            poly_px = clip_polygon(poly_px, hi[ax] - poly_px[:, ax])
+    return poly_px
+
+
+# ---- the rasteriser -----------------------------------------------------------------------
+def world_to_camera(scene: Scene, spec: CameraSpec) -> np.ndarray:
+    """(4, 4) world -> camera optical frame for this scene's ego pose."""
+    return spec.extrinsics() @ np.linalg.inv(scene.ego_to_world())
+
+
+def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray, W: int,
+                    H: int, far_m: float) -> np.ndarray:
+    """(G,) bool: bounding spheres (G, 4) touching the view frustum (near .. far_m)."""
+    c = sphere[:, :3] @ R.T + t
+    r = sphere[:, 3]
+    tx, ty = (W / 2 + 2) / K[0, 0], (H / 2 + 2) / K[1, 1]
+    nx, ny = 1.0 / math.hypot(1.0, tx), 1.0 / math.hypot(1.0, ty)
+    out = (c[:, 2] + r > NEAR_M) & (c[:, 2] - r < far_m)
+    out &= (np.abs(c[:, 0]) - tx * c[:, 2]) * nx < r
+    out &= (np.abs(c[:, 1]) - ty * c[:, 2]) * ny < r
+    return out
+
+
+def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray, K: np.ndarray,
+                   W: int, H: int, far_m: float, min_area_px: float, gvis: np.ndarray):
+    """Visible faces of `fs` in the camera: (face index (n,), list of pixel polygons (k, 2)
+    int32 fixed point (SHIFT bits) or None, optical depth (n,) of each)."""
+    if len(fs) == 0:
+        return np.zeros(0, np.int64), [], np.zeros(0)
+    idx = np.flatnonzero(gvis[fs.group])
+    front = np.einsum("ij,ij->i", cam_w[None] - fs.center[idx], fs.normal[idx]) > 0
+    idx = idx[front]
+    k = fs.verts.shape[1]
+    v = (fs.verts[idx].reshape(-1, 3) @ R.T + t).reshape(-1, k, 3)  # (n, k, 3)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    tx = (W / 2 + 2) / K[0, 0]
+    ty = (H / 2 + 2) / K[1, 1]
+    keep = ~((z < NEAR_M).all(1) | (z > far_m).all(1) | (x > z * tx).all(1) | (-x > z * tx).all(1)
+             | (y > z * ty).all(1) | (-y > z * ty).all(1))
+    idx, v, x, y, z = idx[keep], v[keep], x[keep], y[keep], z[keep]
+    if len(idx) == 0:
+        return idx, [], np.zeros(0)
+    zc = np.maximum(z, NEAR_M)
+    u = K[0, 0] * x / zc + K[0, 2]
+    w = K[1, 1] * y / zc + K[1, 2]
+    depth = z.mean(1)
+    bad = ((z < NEAR_M).any(1) | (u < -GUARD).any(1) | (u > W + GUARD).any(1)
+           | (w < -GUARD).any(1) | (w > H + GUARD).any(1))
+    # drop faces smaller than min_area_px (lamps: a tenth of it) unless they need clipping
+    area = 0.5 * np.abs((u * np.roll(w, -1, 1) - np.roll(u, -1, 1) * w).sum(1))
+    lim = np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px)
+    ok = bad | (area >= lim)
+    idx, v, u, w, depth, bad = idx[ok], v[ok], u[ok], w[ok], depth[ok], bad[ok]
+    fix = float(1 << SHIFT)
+    pts = np.empty((len(idx), k, 2), np.int32)
+    pts[..., 0] = u * fix + 0.5
+    pts[..., 1] = w * fix + 0.5
+    polys: list = list(pts)
+    lo = np.array([-GUARD, -GUARD])
+    hi = np.array([W + GUARD, H + GUARD])
+    for i in np.flatnonzero(bad).tolist():
+        p = clip_near(v[i])
+        if len(p) < 3:
+            polys[i] = None
+            continue
+        depth[i] = p[:, 2].mean()
+        q = np.stack([K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]],
+                     -1)
+        q = clip_rect(q, lo, hi)
+        polys[i] = (q * fix + 0.5).astype(np.int32) if len(q) >= 3 else None
+    return idx, polys, depth
+
+
+def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, depth: bool = True,
+                  semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
+                  min_area_px: float = 0.5) -> CameraImage:
+    """Render one camera. Returns a `CameraImage` (rgb always; depth / semantic if asked).
+
+    look: lighting and weather (default: clear noon); far_m: faces wholly beyond this optical
+    depth are dropped and the ground hazes into the horizon colour towards it.
+    """
+    look = look or DEFAULT_LOOK
+    W, H = spec.width, spec.height
+    sc = _spec_const(spec, far_m)
+    K = sc.K
+    w2c = world_to_camera(scene, spec)
+    R, t = w2c[:3, :3], w2c[:3, 3]
+    cam_w = -R.T @ t
+    fog = math.isfinite(look.fog_distance_m)
+    want_depth = depth or fog
+
+    # ---- sky and ground
+    sky = _sky(spec, look, sc.row_ground)
+    rgb = np.empty((H, W, 3), np.uint8)
+    rgb[: sc.row_ground] = sky[: sc.row_ground]
+    tex = scene.static.texture
+    s = tex.px_per_m
+    g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
+    border = tuple(int(c) for c in tex.rgb[1][0, 0])
+    sem = None
+    if semantic:
+        sem = np.empty((H, W), np.uint8)
+        sem[: sc.row_ground] = SemanticClass.SKY
+    for level, r0, r1 in ((1, sc.row_ground, sc.row_mip), (0, sc.row_mip, H)):
+        if r1 <= r0:
+            continue
+        sl = s / (4.0 if level else 1.0)
+        to_tex = np.array([[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]])
+        shift = np.array([[1.0, 0, 0], [0, 1.0, r0], [0, 0, 1]])
+        M = to_tex @ g_img @ shift
+        cv2.warpPerspective(tex.rgb[level], M, (W, r1 - r0), dst=rgb[r0:r1],
+                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+        if sem is not None:
+            m0 = np.array([[s, 0, -tex.origin[0] * s], [0, s, -tex.origin[1] * s], [0, 0, 1]])
+            cv2.warpPerspective(tex.semantic, m0 @ g_img @ shift, (W, r1 - r0), dst=sem[r0:r1],
+                                flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=SemanticClass.TERRAIN)
+    if look.road_darkening > 0:
+        g = rgb[sc.row_ground:]
+        cv2.convertScaleAbs(g, dst=g, alpha=1.0 - look.road_darkening)
+    h0, h1 = sc.haze_rows
+    if h1 > h0:
+        band = rgb[h0:h1].astype(np.float32)
+        band += sc.haze_alpha * (np.asarray(look.sky_bottom, np.float32) - band)
+        rgb[h0:h1] = band.astype(np.uint8)
+    if sc.row_all_ground > sc.row_ground:  # rows holding both sky and ground
+        r0, r1 = sc.row_ground, sc.row_all_ground
+        skyp = ~sc.ground_mask[r0:r1]
+        np.copyto(rgb[r0:r1], sky[r0:r1], where=skyp[..., None])
+        if sem is not None:
+            sem[r0:r1][skyp] = SemanticClass.SKY
+    if look.ambient != 1.0:
+        cv2.convertScaleAbs(rgb, dst=rgb, alpha=look.ambient)
+    dep = sc.ground_depth.copy() if want_depth else None
+
+    # ---- faces
+    draws = []
+    gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
+    for fs in (scene.quads, scene.panels):
+        idx, polys, d = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis)
+        if len(idx):
+            draws.append((fs, idx, polys, d))
+    if draws:
+        gdist = scene.groups.distance(cam_w[:2])
+        keys_g = np.concatenate([-gdist[fs.group[idx]] for fs, idx, _, _ in draws])
+        keys_r = np.concatenate([fs.rank[idx] for fs, idx, _, _ in draws])
+        order = np.lexsort((keys_r, keys_g))
+        polys = [p for _, _, ps, _ in draws for p in ps]
+        cols = np.concatenate([fs.rgb[idx] * np.where(fs.emissive[idx], 1.0, look.ambient)[:, None]
+                               for fs, idx, _, _ in draws])
+        cols = np.clip(cols, 0, 255).astype(np.int64).tolist()
+        dvals = np.concatenate([d for _, _, _, d in draws]).tolist()
+        cvals = np.concatenate([fs.cls[idx] for fs, idx, _, _ in draws]).tolist()
+        line = cv2.LINE_AA if antialias else cv2.LINE_8
+        fill = cv2.fillConvexPoly
+        for i in order.tolist():
+            q = polys[i]
+            if q is None:
+                continue
+            fill(rgb, q, cols[i], line, SHIFT)
+            if dep is not None:
+                fill(dep, q, dvals[i], cv2.LINE_8, SHIFT)
+            if sem is not None:
+                fill(sem, q, cvals[i], cv2.LINE_8, SHIFT)
+    if fog:
+        f = np.exp(-dep / look.fog_distance_m)[..., None]
+        rgb = (rgb * f + np.asarray(look.fog_rgb, np.float32) * (1 - f)).astype(np.uint8)
+    return CameraImage(rgb, dep if depth else None, sem)
+
+
+def render_rig(scene: Scene, specs, look: Look | None = None, **kw) -> dict[str, CameraImage]:
+    """Render several cameras: {spec.id: CameraImage}."""
+    return {s.id: render_camera(scene, s, look, **kw) for s in specs}

@@ -1,0 +1,188 @@
+"""Tests for the camera rig and rasteriser (sim.sensors.camera / scene / raster)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.actors import ActorTable
+from sim.sensors.camera import DEFAULT_RIG, CameraSpec, rig
+from sim.sensors.raster import (
+    SKY_DEPTH_M,
+    clip_near,
+    render_camera,
+    world_to_camera,
+)
+from sim.sensors.scene import Scene
+from sim.sensors.semantic import SemanticClass, colorize
+from sim.types import ActorKind, Controller, LightState
+from tests.sim.helpers import quiet_world
+
+FRONT = CameraSpec("CAM_FRONT", 0.8, 0.0, 1.6, fov=70.0, width=352, height=192)
+
+
+@pytest.fixture(scope="module")
+def world():
+    return quiet_world("urban", 0)
+
+
+def _table(world, boxes: list[tuple[float, float, float, float, float, float]]) -> ActorTable:
+    """The ego plus static boxes given as (ego-frame x, y m, length, width, height m, id)."""
+    ego = world.ego_table()
+    if not boxes:
+        return ego
+    e = world.ego
+    c, s = np.cos(e.heading), np.sin(e.heading)
+    b = np.array(boxes, float)
+    xy = e.xy + b[:, :1] * np.array([c, s]) + b[:, 1:2] * np.array([-s, c])
+    n = len(b)
+    other = ActorTable(
+        id=b[:, 5].astype(np.int64), kind=np.full(n, int(ActorKind.VEHICLE)),
+        controller=np.full(n, int(Controller.SCRIPT)), xy=xy, heading=np.full(n, e.heading),
+        speed=np.zeros(n), length=b[:, 2], width=b[:, 3], height=b[:, 4],
+        lane=np.full(n, -1), s=np.zeros(n), role=np.zeros(n, np.int64))
+    return ActorTable.concat([ego, other])
+
+
+def _scene(world, boxes=()) -> Scene:
+    e = world.ego
+    return Scene.build(world.map, e.xy, e.heading, _table(world, list(boxes)),
+                       world.signals.state(world.t))
+
+
+def test_rig_matches_reference() -> None:
+    ids = [s.id for s in DEFAULT_RIG]
+    assert ids == ["CAM_FRONT", "CAM_FRONT_LEFT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT", "CAM_BACK",
+                   "CAM_BACK_RIGHT"]
+    back = DEFAULT_RIG[4]
+    assert (back.x, back.yaw, back.fov, back.width, back.height) == (-2.0, 180.0, 110.0, 704, 384)
+    assert all(s.width == 1600 and s.height == 900 for s in rig(1600, 900))
+    for s in DEFAULT_RIG:  # extrinsics and cam_to_ego are inverses
+        np.testing.assert_allclose(s.extrinsics() @ s.cam_to_ego(), np.eye(4), atol=1e-12)
+
+
+def test_known_point_projects_to_hand_computed_pixel() -> None:
+    spec = CameraSpec("c", 0.8, 0.0, 1.6, fov=90.0, width=200, height=100)  # f = 100 px
+    K = spec.intrinsics()
+    np.testing.assert_allclose(K, [[100, 0, 100], [0, 100, 50], [0, 0, 1]], atol=1e-9)
+    # 10 m ahead of the camera, 2 m to the right, 1 m below it
+    uv, z = spec.project_ego(np.array([[10.8, 2.0, 0.6]]))
+    np.testing.assert_allclose(uv[0], [120.0, 60.0], atol=1e-9)
+    assert z[0] == pytest.approx(10.0)
+    # a camera turned right by 90 degrees sees that right-hand point straight ahead
+    right = CameraSpec("r", 0.0, 0.0, 1.6, yaw=90.0, fov=90.0, width=200, height=100)
+    uv, z = right.project_ego(np.array([[0.0, 5.0, 1.6]]))
+    np.testing.assert_allclose(uv[0], [100.0, 50.0], atol=1e-9)
+    assert z[0] == pytest.approx(5.0)
+    # world -> pixel through a scene whose ego faces +y (heading 90 degrees)
+    w = quiet_world("urban", 0)
+    w.reset(0, np.array([-100.0, -100.0]), np.pi / 2)
+    sc = _scene(w)
+    m = world_to_camera(sc, spec)
+    # right of travel is lateral(pi / 2) = (-1, 0): world -x
+    p = m @ np.array([-100.0 - 2.0, -100.0 + 10.8, 0.6, 1.0])
+    uvw = K @ p[:3]
+    np.testing.assert_allclose(uvw[:2] / uvw[2], [120.0, 60.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("field, value", [("fov", 0.0), ("fov", -10.0), ("fov", 180.0),
+                                          ("width", 0), ("height", 0), ("height", -5)])
+def test_bad_specs_raise_naming_the_field(field: str, value) -> None:
+    kw = dict(id="CAM_X", x=0.0, y=0.0, z=1.6, fov=70.0, width=64, height=32)
+    kw[field] = value
+    with pytest.raises(ValueError, match=rf"CAM_X.*{field} = {value}"):
+        CameraSpec(**kw)
+
+
+def test_things_behind_the_camera_do_not_appear(world) -> None:
+    base = render_camera(_scene(world), FRONT).rgb
+    behind = render_camera(_scene(world, [(-8.0, 0.0, 4.5, 2.0, 1.5, 11)]), FRONT).rgb
+    assert np.array_equal(base, behind)
+    ahead = render_camera(_scene(world, [(12.0, 0.0, 4.5, 2.0, 1.5, 11)]), FRONT).rgb
+    assert not np.array_equal(base, ahead)
+
+
+def test_nearer_box_hides_farther_one(world) -> None:
+    near = (10.0, 0.0, 3.0, 3.0, 3.0, 21)
+    far = (25.0, 0.0, 6.0, 6.0, 6.0, 22)
+    v = FRONT.height // 2 + 8  # just below the horizon: both boxes cover it
+    u = FRONT.width // 2
+    only_near = render_camera(_scene(world, [near]), FRONT)
+    only_far = render_camera(_scene(world, [far]), FRONT)
+    both = render_camera(_scene(world, [far, near]), FRONT)
+    both_rev = render_camera(_scene(world, [near, far]), FRONT)
+    assert not np.array_equal(only_near.rgb[v, u], only_far.rgb[v, u])
+    for img in (both, both_rev):
+        assert np.array_equal(img.rgb[v, u], only_near.rgb[v, u])
+        assert img.semantic[v, u] == SemanticClass.VEHICLE
+        assert 7.5 < img.depth[v, u] < 8.0  # the near box's front face, 7.7 m from the camera
+
+
+def test_near_plane_crossing_box_is_clipped_not_smeared(world) -> None:
+    """A long wall right of the ego, from behind the camera to far ahead: drawn on the right
+    half of the image only, reaching the image border (clipped at z = 0.1 m)."""
+    wall = (0.0, 3.5, 40.0, 1.0, 4.0, 31)
+    img = render_camera(_scene(world, [wall]), FRONT)
+    veh = np.isin(img.semantic, [SemanticClass.VEHICLE, SemanticClass.TRUCK])  # 40 m: a truck
+    assert veh[:, : FRONT.width // 2 - 4].sum() == 0
+    assert veh[:, -1].sum() > FRONT.height // 3  # touches the right border over a long run
+    assert np.isfinite(img.depth).all() and (img.depth > 0).all()
+
+
+def test_ground_depth_sky_and_road_under_the_ego() -> None:
+    w = quiet_world("urban", 0)
+    lt = w.map.lanes
+    lane = int(np.flatnonzero((lt.junction < 0) & (lt.length > 60) & (lt.kind == 0))[0])
+    xy, h = lt.pose(np.array([lane]), np.array([30.0]))
+    w.reset(0, xy[0], float(h[0]))
+    img = render_camera(_scene(w), FRONT)
+    Hh, W = FRONT.height, FRONT.width
+    # analytic ground depth at the bottom centre pixel: z = height * f / (v - cy)
+    f = FRONT.intrinsics()[0, 0]
+    assert img.depth[Hh - 1, W // 2] == pytest.approx(1.6 * f / (Hh - 1 - Hh / 2), rel=1e-4)
+    top = img.semantic[0, W // 3: 2 * W // 3]  # the sky over the street (buildings beside)
+    assert (top == SemanticClass.SKY).mean() > 0.5
+    assert (img.depth[0, W // 3: 2 * W // 3][top == SemanticClass.SKY] == SKY_DEPTH_M).all()
+    bottom = img.semantic[-3:, W // 4: 3 * W // 4]  # the lane under the ego (markings allowed)
+    assert np.isin(bottom, [SemanticClass.ROAD, SemanticClass.ROADLINE]).all()
+    assert (bottom == SemanticClass.ROAD).mean() > 0.5
+    assert colorize(img.semantic).shape == (Hh, W, 3)
+
+
+def _light_scene(state: LightState):
+    w = quiet_world("urban", 0)
+    light = w.map.lights[0]
+    lt = w.map.lanes
+    xy, h = lt.pose(np.array([light.lane_id]), np.array([light.stop_s - 15.0]))
+    w.reset(0, xy[0], float(h[0]))
+    w.signals.force([light.id], state)
+    return w, light, Scene.from_world(w)
+
+
+@pytest.mark.parametrize("state", [LightState.RED, LightState.GREEN])
+def test_light_ahead_shows_its_lamp_colour(state: LightState) -> None:
+    _w, light, sc = _light_scene(state)
+    spec = CameraSpec("CAM_FRONT", 0.8, 0.0, 1.6, fov=70.0, width=704, height=384)
+    img = render_camera(sc, spec)
+    fd = np.array([np.cos(light.facing_yaw), np.sin(light.facing_yaw)])
+    over = light.stop_line.mean(0) - fd * 0.8 + fd * 0.19
+    lamp_z = {LightState.RED: 4.4 + 0.85, LightState.GREEN: 4.4 + 0.85 - 0.6}[state]
+    p = world_to_camera(sc, spec) @ np.array([over[0], over[1], lamp_z, 1.0])
+    uvw = spec.intrinsics() @ p[:3]
+    u, v = (uvw[:2] / uvw[2]).round().astype(int)
+    assert 0 <= u < spec.width and 0 <= v < spec.height
+    patch = img.rgb[v - 1: v + 2, u - 1: u + 2].reshape(-1, 3).astype(int)
+    r, g, b = patch.mean(0)
+    if state == LightState.RED:
+        assert r > 200 and g < 90 and b < 90, (r, g, b)
+    else:
+        assert g > 200 and r < 90, (r, g, b)
+    assert (img.semantic[v - 1: v + 2, u - 1: u + 2] == SemanticClass.TRAFFIC_LIGHT).all()
+
+
+def test_clip_near_keeps_the_front_part() -> None:
+    quad = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 0.0, 3.0], [0.0, 0.0, 3.0]])
+    out = clip_near(quad, 0.1)
+    assert len(out) == 4 and (out[:, 2] >= 0.1 - 1e-12).all()
+    assert out[:, 2].min() == pytest.approx(0.1)
+    assert len(clip_near(quad - [0, 0, 10.0], 0.1)) == 0
