@@ -87,7 +87,7 @@ def main() -> None:
     out["cams6_704x384_rgb_depth_sem_ms"] = round(median_ms(
         lambda: [render_camera(scene, s) for s in small], args.reps), 2)
     out["cams6_704x384_no_aa_ms"] = round(median_ms(cams(small, antialias=False), args.reps), 2)
-    out["faces_in_scene"] = len(scene.quads) + len(scene.panels)
+    out["faces_in_scene"] = len(scene.faces)
     print(json.dumps(out))
 
 

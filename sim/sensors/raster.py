@@ -182,39 +182,42 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
                    W: int, H: int, far_m: float, min_area_px: float, gvis: np.ndarray):
     """Visible faces of `fs` in the camera: (face index (n,), list of pixel polygons (k, 2)
     int32 fixed point (SHIFT bits) or None, optical depth (n,) of each)."""
-    if len(fs) == 0:
-        return np.zeros(0, np.int64), [], np.zeros(0)
     idx = np.flatnonzero(gvis[fs.group])
     front = np.einsum("ij,ij->i", cam_w[None] - fs.center[idx], fs.normal[idx]) > 0
     idx = idx[front]
+    if len(idx) == 0:
+        return idx, [], np.zeros(0)
     k = fs.verts.shape[1]
     v = (fs.verts[idx].reshape(-1, 3) @ R.T + t).reshape(-1, k, 3)  # (n, k, 3)
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     tx = (W / 2 + 2) / K[0, 0]
     ty = (H / 2 + 2) / K[1, 1]
-    keep = ~((z < NEAR_M).all(1) | (z > far_m).all(1) | (x > z * tx).all(1) | (-x > z * tx).all(1)
-             | (y > z * ty).all(1) | (-y > z * ty).all(1))
-    idx, v, x, y, z = idx[keep], v[keep], x[keep], y[keep], z[keep]
+    # out-codes: a face is culled when all its vertices are out on the same side
+    code = ((z < NEAR_M) * np.uint8(1) | (z > far_m) * np.uint8(2) | (x > z * tx) * np.uint8(4)
+            | (-x > z * tx) * np.uint8(8) | (y > z * ty) * np.uint8(16)
+            | (-y > z * ty) * np.uint8(32))
+    keep = np.bitwise_and.reduce(code, axis=1) == 0
+    near = (np.bitwise_or.reduce(code, axis=1) & 1) != 0
+    idx, v, z, near = idx[keep], v[keep], z[keep], near[keep]
     if len(idx) == 0:
         return idx, [], np.zeros(0)
     zc = np.maximum(z, NEAR_M)
-    u = K[0, 0] * x / zc + K[0, 2]
-    w = K[1, 1] * y / zc + K[1, 2]
+    u = v[..., 0] * (K[0, 0] / zc) + K[0, 2]
+    w = v[..., 1] * (K[1, 1] / zc) + K[1, 2]
     depth = z.mean(1)
-    bad = ((z < NEAR_M).any(1) | (u < -GUARD).any(1) | (u > W + GUARD).any(1)
-           | (w < -GUARD).any(1) | (w > H + GUARD).any(1))
+    bad = near | (np.abs(u - W / 2).max(1) > GUARD) | (np.abs(w - H / 2).max(1) > GUARD)
     # drop faces smaller than min_area_px (lamps: a tenth of it) unless they need clipping
     area = 0.5 * np.abs((u * np.roll(w, -1, 1) - np.roll(u, -1, 1) * w).sum(1))
-    lim = np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px)
-    ok = bad | (area >= lim)
-    idx, v, u, w, depth, bad = idx[ok], v[ok], u[ok], w[ok], depth[ok], bad[ok]
+    ok = bad | (area >= np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px))
+    if not ok.all():
+        idx, v, u, w, depth, bad = idx[ok], v[ok], u[ok], w[ok], depth[ok], bad[ok]
     fix = float(1 << SHIFT)
     pts = np.empty((len(idx), k, 2), np.int32)
     pts[..., 0] = u * fix + 0.5
     pts[..., 1] = w * fix + 0.5
     polys: list = list(pts)
-    lo = np.array([-GUARD, -GUARD])
-    hi = np.array([W + GUARD, H + GUARD])
+    lo = np.array([W / 2 - GUARD, H / 2 - GUARD])
+    hi = np.array([W / 2 + GUARD, H / 2 + GUARD])
     for i in np.flatnonzero(bad).tolist():
         p = clip_near(v[i])
         if len(p) < 3:
@@ -292,34 +295,35 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
     dep = sc.ground_depth.copy() if want_depth else None
 
     # ---- faces
-    draws = []
+    fs = scene.faces
     gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
-    for fs in (scene.quads, scene.panels):
-        idx, polys, d = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis)
-        if len(idx):
-            draws.append((fs, idx, polys, d))
-    if draws:
+    idx, polys, dvals = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis)
+    if len(idx):
         gdist = scene.groups.distance(cam_w[:2])
-        keys_g = np.concatenate([-gdist[fs.group[idx]] for fs, idx, _, _ in draws])
-        keys_r = np.concatenate([fs.rank[idx] for fs, idx, _, _ in draws])
-        order = np.lexsort((keys_r, keys_g))
-        polys = [p for _, _, ps, _ in draws for p in ps]
-        cols = np.concatenate([fs.rgb[idx] * np.where(fs.emissive[idx], 1.0, look.ambient)[:, None]
-                               for fs, idx, _, _ in draws])
-        cols = np.clip(cols, 0, 255).astype(np.int64).tolist()
-        dvals = np.concatenate([d for _, _, _, d in draws]).tolist()
-        cvals = np.concatenate([fs.cls[idx] for fs, idx, _, _ in draws]).tolist()
+        order = np.lexsort((fs.rank[idx], -gdist[fs.group[idx]])).tolist()
+        cols = fs.rgb[idx]
+        if look.ambient != 1.0:
+            cols = cols * np.where(fs.emissive[idx], 1.0, look.ambient)[:, None]
+        cols = cols.astype(np.int64).tolist()
         line = cv2.LINE_AA if antialias else cv2.LINE_8
         fill = cv2.fillConvexPoly
-        for i in order.tolist():
-            q = polys[i]
-            if q is None:
-                continue
-            fill(rgb, q, cols[i], line, SHIFT)
-            if dep is not None:
-                fill(dep, q, dvals[i], cv2.LINE_8, SHIFT)
-            if sem is not None:
-                fill(sem, q, cvals[i], cv2.LINE_8, SHIFT)
+        if dep is None and sem is None:
+            for i in order:
+                q = polys[i]
+                if q is not None:
+                    fill(rgb, q, cols[i], line, SHIFT)
+        else:
+            dl = dvals.tolist()
+            cl = fs.cls[idx].tolist()
+            for i in order:
+                q = polys[i]
+                if q is None:
+                    continue
+                fill(rgb, q, cols[i], line, SHIFT)
+                if dep is not None:
+                    fill(dep, q, dl[i], cv2.LINE_8, SHIFT)
+                if sem is not None:
+                    fill(sem, q, cl[i], cv2.LINE_8, SHIFT)
     if fog:
         f = np.exp(-dep / look.fog_distance_m)[..., None]
         rgb = (rgb * f + np.asarray(look.fog_rgb, np.float32) * (1 - f)).astype(np.uint8)

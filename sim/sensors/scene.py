@@ -91,6 +91,17 @@ class FaceSet:
     def take(self, idx: np.ndarray) -> FaceSet:
         return FaceSet(**{k: getattr(self, k)[idx] for k in FaceSet.__dataclass_fields__})
 
+    def padded(self, k: int = 8) -> FaceSet:
+        """The same faces with K = k vertices (the last vertex repeated), so that faces of
+        different vertex counts share one array."""
+        kk = self.verts.shape[1]
+        if kk == k:
+            return self
+        idx = np.minimum(np.arange(k), kk - 1)
+        d = {n: getattr(self, n) for n in FaceSet.__dataclass_fields__}
+        d["verts"] = self.verts[:, idx]
+        return FaceSet(**d)
+
     def shift_groups(self, offset: int) -> FaceSet:
         d = {k: getattr(self, k) for k in FaceSet.__dataclass_fields__}
         d["group"] = d["group"] + offset
@@ -353,13 +364,15 @@ class GroundTexture:
 @dataclass(frozen=True)
 class StaticGeometry:
     """Everything static a camera sees on one map: ground polygons and texture, static faces
-    (quads K = 4 and panels K = 8) with their groups."""
+    (quads K = 4 and panels K = 8, and all of them padded to K = 8 in `faces`) with their
+    groups."""
 
     ground: GroundPolygons
     texture: GroundTexture
     quads: FaceSet
     panels: FaceSet
     groups: Groups
+    faces: FaceSet
 
 
 def _band(pts: np.ndarray, width: float) -> np.ndarray:
@@ -542,7 +555,8 @@ def static_geometry(m: Map) -> StaticGeometry:
         return hit[1]
     ground = ground_polygons(m)
     quads, panels, groups = static_faces(m)
-    geo = StaticGeometry(ground, ground_texture(m, ground), quads, panels, groups)
+    geo = StaticGeometry(ground, ground_texture(m, ground), quads, panels, groups,
+                         FaceSet.concat([quads.padded(PANEL_K), panels]))
     if len(_STATIC_CACHE) >= 4:
         _STATIC_CACHE.pop(next(iter(_STATIC_CACHE)))
     _STATIC_CACHE[id(m)] = (m, geo)
@@ -555,9 +569,10 @@ class Scene:
     """What the sensors see at one step.
 
     map; ego_xy (2,) m and ego_heading rad (world); actors (ActorTable, row 0 the ego, not
-    drawn); light_state (n_lights,) LightState; static (StaticGeometry of the map); quads /
-    panels: every face within `range_m` of the ego (static and actors, lamps coloured by the
-    light states) and groups: their footprints (static groups first, then one per actor).
+    drawn); light_state (n_lights,) LightState; static (StaticGeometry of the map); faces:
+    every face (K = 8, quads padded) within `range_m` of the ego (static and actors, lamps
+    coloured by the light states) and groups: their footprints and bounding spheres (static
+    groups first, then one per actor).
     """
 
     map: Map
@@ -566,8 +581,7 @@ class Scene:
     actors: ActorTable
     light_state: np.ndarray
     static: StaticGeometry
-    quads: FaceSet
-    panels: FaceSet
+    faces: FaceSet
     groups: Groups
 
     @staticmethod
@@ -584,8 +598,7 @@ class Scene:
         geo = static_geometry(m)
         ego_xy = np.asarray(ego_xy, float)
         near = geo.groups.distance(ego_xy) < range_m
-        q = geo.quads.take(np.flatnonzero(near[geo.quads.group]))
-        p = geo.panels.take(np.flatnonzero(near[geo.panels.group]))
+        p = geo.faces.take(np.flatnonzero(near[geo.faces.group]))
         if len(p) and (p.light >= 0).any():
             lit = p.light >= 0
             st = np.asarray(light_state, np.int64)[p.light[lit]] if len(light_state) else 0
@@ -597,10 +610,9 @@ class Scene:
         aq, ap, ag = actor_faces(actors, len(geo.groups))
         ag = Groups(ag.xy, ag.yaw, ag.half, np.zeros((len(ag), 4))).with_spheres(
             [f.shift_groups(-len(geo.groups)) for f in aq + ap])
-        quads = FaceSet.concat([q, *aq]) if aq else q
-        panels = FaceSet.concat([p, *ap]) if ap else p
-        return Scene(m, ego_xy, float(ego_heading), actors, np.asarray(light_state), geo, quads,
-                     panels, Groups.concat([geo.groups, ag]))
+        faces = FaceSet.concat([p, *(f.padded(PANEL_K) for f in aq + ap)])
+        return Scene(m, ego_xy, float(ego_heading), actors, np.asarray(light_state), geo, faces,
+                     Groups.concat([geo.groups, ag]))
 
     def ego_to_world(self) -> np.ndarray:
         """(4, 4) ego frame (x forward, y right, z up) -> world frame."""
