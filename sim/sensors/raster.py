@@ -115,6 +115,31 @@ def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
     return sc
 
 
+_BEAM_CACHE: dict[CameraSpec, np.ndarray] = {}
+
+
+def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
+    """Headlight intensity 0..1 on the ground rows (rows row_ground.., W, 1) float32: a cone
+    ahead of the ego (ego frame x 2.5 .. ~45 m), fading with distance and at its edges."""
+    hit = _BEAM_CACHE.get(spec)
+    if hit is not None:
+        return hit
+    W, H = spec.width, spec.height
+    K, c2e = sc.K, spec.cam_to_ego()
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(sc.row_ground, H, dtype=float))
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    d = rays @ c2e[:3, :3].T
+    tt = sc.ground_depth[sc.row_ground:].astype(float)
+    p = c2e[:3, 3] + d * tt[..., None]
+    x, y = p[..., 0] - 2.5, np.abs(p[..., 1])
+    half = 1.0 + 0.35 * np.maximum(x, 0.0)
+    b = np.exp(-np.maximum(x, 0.0) / 20.0) * np.clip((half - y) / (0.4 * half), 0.0, 1.0)
+    b = np.where((x > 0) & sc.ground_mask[sc.row_ground:], b, 0.0)
+    hit = b.astype(np.float32)[..., None]
+    _BEAM_CACHE[spec] = hit
+    return hit
+
+
 def _sky(spec: CameraSpec, look: Look, row_horizon: int) -> np.ndarray:
     key = (spec.width, spec.height, look.sky_top, look.sky_bottom, row_horizon)
     hit = _SKY_CACHE.get(key)
@@ -179,7 +204,8 @@ def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndar
 
 
 def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray, K: np.ndarray,
-                   W: int, H: int, far_m: float, min_area_px: float, gvis: np.ndarray):
+                   W: int, H: int, far_m: float, min_area_px: float, gvis: np.ndarray,
+                   detail_m: float):
     """Visible faces of `fs` in the camera: (face index (n,), list of pixel polygons (k, 2)
     int32 fixed point (SHIFT bits) or None, optical depth (n,) of each)."""
     idx = np.flatnonzero(gvis[fs.group])
@@ -209,6 +235,7 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
     # drop faces smaller than min_area_px (lamps: a tenth of it) unless they need clipping
     area = 0.5 * np.abs((u * np.roll(w, -1, 1) - np.roll(u, -1, 1) * w).sum(1))
     ok = bad | (area >= np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px))
+    ok &= ~fs.detail[idx] | (depth < detail_m)
     if not ok.all():
         idx, v, u, w, depth, bad = idx[ok], v[ok], u[ok], w[ok], depth[ok], bad[ok]
     fix = float(1 << SHIFT)
@@ -233,11 +260,14 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
 
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, depth: bool = True,
                   semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
-                  min_area_px: float = 0.5) -> CameraImage:
+                  min_area_px: float = 1.5, detail_m: float = 35.0) -> CameraImage:
     """Render one camera. Returns a `CameraImage` (rgb always; depth / semantic if asked).
 
     look: lighting and weather (default: clear noon); far_m: faces wholly beyond this optical
-    depth are dropped and the ground hazes into the horizon colour towards it.
+    depth are dropped and the ground hazes into the horizon colour towards it;
+    min_area_px: faces projecting smaller than this are skipped (lamps: a tenth of it);
+    detail_m: detail faces (chassis, vehicle lamps, tree tops) farther than this are skipped
+    (not at night); antialias: anti-aliased face edges (slower).
     """
     look = look or DEFAULT_LOOK
     W, H = spec.width, spec.height
@@ -276,9 +306,15 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
             cv2.warpPerspective(tex.semantic, m0 @ g_img @ shift, (W, r1 - r0), dst=sem[r0:r1],
                                 flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                                 borderMode=cv2.BORDER_CONSTANT, borderValue=SemanticClass.TERRAIN)
-    if look.road_darkening > 0:
-        g = rgb[sc.row_ground:]
-        cv2.convertScaleAbs(g, dst=g, alpha=1.0 - look.road_darkening)
+    g = rgb[sc.row_ground:]
+    gain = look.ambient * (1.0 - look.road_darkening)
+    if look.night:  # the ego's headlight beams on the ground
+        lit = g.astype(np.float32)
+        lit *= gain + (1.0 - gain) * 0.85 * _beam(spec, sc)
+        np.minimum(lit, 255.0, out=lit)
+        g[:] = lit.astype(np.uint8)
+    elif gain != 1.0:
+        cv2.convertScaleAbs(g, dst=g, alpha=gain)
     h0, h1 = sc.haze_rows
     if h1 > h0:
         band = rgb[h0:h1].astype(np.float32)
@@ -290,14 +326,14 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
         np.copyto(rgb[r0:r1], sky[r0:r1], where=skyp[..., None])
         if sem is not None:
             sem[r0:r1][skyp] = SemanticClass.SKY
-    if look.ambient != 1.0:
-        cv2.convertScaleAbs(rgb, dst=rgb, alpha=look.ambient)
     dep = sc.ground_depth.copy() if want_depth else None
 
     # ---- faces
     fs = scene.faces
     gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
-    idx, polys, dvals = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis)
+    detail_m = math.inf if look.night else detail_m
+    idx, polys, dvals = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis,
+                                       detail_m)
     if len(idx):
         gdist = scene.groups.distance(cam_w[:2])
         order = np.lexsort((fs.rank[idx], -gdist[fs.group[idx]])).tolist()

@@ -58,7 +58,8 @@ class FaceSet:
     center (F, 3) m; rgb (F, 3) float32 shaded colour; cls (F,) uint8 SemanticClass;
     group (F,) int64 index into the owning `Groups` (painter's order is by group, then rank);
     rank (F,) int8 drawing order inside a group; emissive (F,) bool (lamps: not darkened at
-    night); light (F,) int64 traffic-light id whose state colours the face (-1 none) and
+    night); detail (F,) bool: small parts a camera may skip far away (chassis, vehicle lamps
+    by day, tree tops); light (F,) int64 traffic-light id whose state colours the face (-1 none) and
     lamp (F,) int8 which lamp (0 red, 1 yellow, 2 green).
     """
 
@@ -70,6 +71,7 @@ class FaceSet:
     group: np.ndarray
     rank: np.ndarray
     emissive: np.ndarray
+    detail: np.ndarray
     light: np.ndarray
     lamp: np.ndarray
 
@@ -81,7 +83,7 @@ class FaceSet:
         return FaceSet(np.zeros((0, k, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                        np.zeros((0, 3), np.float32), np.zeros(0, np.uint8),
                        np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros(0, bool),
-                       np.zeros(0, np.int64), np.zeros(0, np.int8))
+                       np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0, np.int8))
 
     @staticmethod
     def concat(parts: list[FaceSet]) -> FaceSet:
@@ -90,6 +92,12 @@ class FaceSet:
 
     def take(self, idx: np.ndarray) -> FaceSet:
         return FaceSet(**{k: getattr(self, k)[idx] for k in FaceSet.__dataclass_fields__})
+
+    def as_detail(self) -> FaceSet:
+        """The same faces marked as detail."""
+        d = {n: getattr(self, n) for n in FaceSet.__dataclass_fields__}
+        d["detail"] = np.ones(len(self), bool)
+        return FaceSet(**d)
 
     def padded(self, k: int = 8) -> FaceSet:
         """The same faces with K = k vertices (the last vertex repeated), so that faces of
@@ -213,7 +221,8 @@ def _faceset(verts, normal, rgb, cls, group, rank, emissive, rep) -> FaceSet:
                    group=np.asarray(group, np.int64),
                    rank=np.broadcast_to(np.asarray(np.repeat(rank, rep) if np.ndim(rank) else rank,
                                                    np.int8), (f,)).copy(),
-                   emissive=np.full(f, emissive), light=np.full(f, -1, np.int64),
+                   emissive=np.full(f, emissive), detail=np.zeros(f, bool),
+                   light=np.full(f, -1, np.int64),
                    lamp=np.zeros(f, np.int8))
 
 
@@ -238,7 +247,8 @@ def vehicle_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np
         i = np.flatnonzero(car)
         L, W, H, p, h = length[i], width[i], height[i], xy[i], yaw[i]
         cls = S.VEHICLE
-        out.append(box_faces(p, h, L * 0.9, W * 0.92, 0.0, 0.32, (22, 22, 24), cls, group[i], 0))
+        out.append(box_faces(p, h, L * 0.9, W * 0.92, 0.0, 0.32, (22, 22, 24), cls, group[i],
+                             0).as_detail())
         out.append(box_faces(p, h, L, W, 0.3, 0.62 * H, body_rgb[i], cls, group[i], 1))
         out.append(box_faces(p - fwd[i] * (0.08 * L)[:, None], h, L * 0.5, W * 0.86, 0.62 * H, H,
                              np.asarray(GLASS_RGB) * 0.5 + body_rgb[i] * 0.25, cls, group[i], 2))
@@ -256,7 +266,8 @@ def vehicle_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np
         cls = S.TRUCK
         cab = p + fwd[i] * (L / 2 - 1.1)[:, None]
         cargo = p - fwd[i] * 1.15
-        out.append(box_faces(p, h, L * 0.95, W * 0.9, 0.0, 0.5, (22, 22, 24), cls, group[i], 0))
+        out.append(box_faces(p, h, L * 0.95, W * 0.9, 0.0, 0.5, (22, 22, 24), cls, group[i],
+                             0).as_detail())
         out.append(box_faces(cab, h, 2.2, W, 0.45, 0.55 * H, body_rgb[i], cls, group[i], 1))
         out.append(box_faces(cab + fwd[i] * 0.1, h, 2.0, W * 0.95, 0.55 * H, 0.8 * H,
                              np.asarray(GLASS_RGB) * 0.6 + body_rgb[i] * 0.2, cls, group[i], 2))
@@ -274,7 +285,8 @@ def _lamps(p, h, L, W, z, group) -> list[FaceSet]:
         for side in (-1.0, 1.0):
             c2 = p + fwd * (sign * (L / 2 + 0.01))[:, None] + lat * (side * 0.34 * W)[:, None]
             c3 = np.concatenate([c2, z[:, None]], -1)
-            out.append(panel_faces(c3, facing, 0.12, col, S.VEHICLE, group, 5, emissive=True))
+            out.append(panel_faces(c3, facing, 0.12, col, S.VEHICLE, group, 5,
+                                   emissive=True).as_detail())
     return out
 
 
@@ -492,7 +504,7 @@ def static_faces(m: Map) -> tuple[FaceSet, FaceSet, Groups]:
             _hash_pick(idx[sel], 3)]
         quads.append(box_faces(c, y, 3.0, 3.0, 2.0, hh - 0.6, leaf, S.VEGETATION, g[sel], 1))
         quads.append(box_faces(c, y + np.pi / 4, 2.2, 2.2, hh - 1.4, hh + 0.4, leaf * 1.1,
-                               S.VEGETATION, g[sel], 2))
+                               S.VEGETATION, g[sel], 2).as_detail())
     n0 = len(pk)
     # traffic lights: pole with a low head (group n0 + 2k), arm with an overhead head (+1)
     for k, x in enumerate(m.lights):

@@ -186,3 +186,18 @@ def test_clip_near_keeps_the_front_part() -> None:
     assert len(out) == 4 and (out[:, 2] >= 0.1 - 1e-12).all()
     assert out[:, 2].min() == pytest.approx(0.1)
     assert len(clip_near(quad - [0, 0, 10.0], 0.1)) == 0
+
+
+def test_look_night_and_fog(world) -> None:
+    from sim.sensors.raster import Look
+
+    sc = _scene(world, [(12.0, 0.0, 4.5, 2.0, 1.5, 41)])
+    day = render_camera(sc, FRONT)
+    night = render_camera(sc, FRONT, Look(ambient=0.2, sky_top=(5, 8, 20),
+                                          sky_bottom=(20, 25, 40), night=True))
+    assert night.rgb[0, 0].tolist() == [5, 8, 20]  # the sky keeps its own colours
+    g = slice(FRONT.height // 2 + 5, None)
+    assert night.rgb[g].mean() < 0.6 * day.rgb[g].mean()
+    fog = render_camera(sc, FRONT, Look(fog_distance_m=20.0))
+    far = day.depth > 60.0
+    assert np.abs(fog.rgb[far].astype(int) - (190, 195, 200)).mean() < 10
