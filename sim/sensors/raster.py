@@ -242,7 +242,11 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
     pts = np.empty((len(idx), k, 2), np.int32)
     pts[..., 0] = u * fix + 0.5
     pts[..., 1] = w * fix + 0.5
-    polys: list = list(pts)
+    if k > 4:  # quads padded to k vertices: pass their 4 real ones
+        polys: list = [a if n == 4 else b for a, b, n in zip(list(pts[:, :4]), list(pts),
+                                                              fs.nverts[idx].tolist(), strict=True)]
+    else:
+        polys = list(pts)
     lo = np.array([W / 2 - GUARD, H / 2 - GUARD])
     hi = np.array([W / 2 + GUARD, H / 2 + GUARD])
     for i in np.flatnonzero(bad).tolist():

@@ -60,7 +60,8 @@ class FaceSet:
     rank (F,) int8 drawing order inside a group; emissive (F,) bool (lamps: not darkened at
     night); detail (F,) bool: small parts a camera may skip far away (chassis, vehicle lamps
     by day, tree tops); light (F,) int64 traffic-light id whose state colours the face (-1 none) and
-    lamp (F,) int8 which lamp (0 red, 1 yellow, 2 green).
+    lamp (F,) int8 which lamp (0 red, 1 yellow, 2 green); nverts (F,) int8 the real vertex
+    count (faces padded to a larger K repeat their last vertex).
     """
 
     verts: np.ndarray
@@ -74,6 +75,7 @@ class FaceSet:
     detail: np.ndarray
     light: np.ndarray
     lamp: np.ndarray
+    nverts: np.ndarray
 
     def __len__(self) -> int:
         return len(self.cls)
@@ -83,7 +85,8 @@ class FaceSet:
         return FaceSet(np.zeros((0, k, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                        np.zeros((0, 3), np.float32), np.zeros(0, np.uint8),
                        np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros(0, bool),
-                       np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0, np.int8))
+                       np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0, np.int8),
+                       np.zeros(0, np.int8))
 
     @staticmethod
     def concat(parts: list[FaceSet]) -> FaceSet:
@@ -223,7 +226,7 @@ def _faceset(verts, normal, rgb, cls, group, rank, emissive, rep) -> FaceSet:
                                                    np.int8), (f,)).copy(),
                    emissive=np.full(f, emissive), detail=np.zeros(f, bool),
                    light=np.full(f, -1, np.int64),
-                   lamp=np.zeros(f, np.int8))
+                   lamp=np.zeros(f, np.int8), nverts=np.full(f, verts.shape[1], np.int8))
 
 
 def _hash_pick(ids: np.ndarray, n: int, salt: int = 0) -> np.ndarray:
