@@ -20,33 +20,13 @@ import time
 import cv2
 import numpy as np
 
-from sim.config import WorldConfig
-from sim.follower import RouteFollower
-from sim.route import random_route
 from sim.sensors.camera import rig
+from sim.sensors.contact import standard_world
 from sim.sensors.raster import render_camera
 from sim.sensors.scene import Scene
 from sim.topdown import TopDownRenderer, View
-from sim.world import World
 
 cv2.setNumThreads(1)
-
-
-def standard_world(steps: int = 100, seed: int = 0) -> World:
-    """The scene of bench/sim_step.py's scene_step_time, stepped `steps` times."""
-    cfg = WorldConfig(map="urban", vehicles_count=60, pedestrians_count=30,
-                      traffic_radius_m=2000.0, spawn_min_dist_m=0.0)
-    world = World(cfg)
-    rng = np.random.default_rng(seed)
-    route = random_route(world.map, rng, 600.0)
-    world.reset(seed, route.points[0], float(route.heading[0]))
-    driver = RouteFollower(route)
-    lt = world.map.lanes
-    for _ in range(steps):
-        e = world.ego
-        limit = float(lt.speed_limit[world.ego_lane]) if world.ego_lane >= 0 else 8.0
-        world.step(*driver.control(e.xy, e.heading, e.speed, limit, world.traffic.xy))
-    return world
 
 
 def median_ms(fn, reps: int) -> float:

@@ -331,10 +331,10 @@ def actor_faces(actors: ActorTable, group0: int) -> tuple[list[FaceSet], list[Fa
         i = np.flatnonzero(bike)
         quads.append(box_faces(xy[i], h[i], np.maximum(L[i], 1.6), 0.14, 0.05, 0.95,
                                (35, 35, 40), S.BICYCLE, g[i], 0))
-        quads += person_faces(xy[i], h[i], np.full(len(i), 0.85), ids[i], g[i], 0.75, S.RIDER,
+        quads += person_faces(xy[i], h[i], np.full(len(i), 1.25), ids[i], g[i], 0.5, S.RIDER,
                               legs=False)
-        quads.append(box_faces(xy[i], h[i], 0.3, 0.34, 0.45, 0.95, (40, 45, 70), S.RIDER, g[i],
-                               1))
+        quads.append(box_faces(xy[i], h[i], 0.3, 0.34, 0.5, 0.5 + 0.47 * 1.25, (40, 45, 70),
+                               S.RIDER, g[i], 1))
     other = kind == ActorKind.STATIC
     if other.any():
         i = np.flatnonzero(other)
