@@ -96,12 +96,6 @@ class FaceSet:
     def take(self, idx: np.ndarray) -> FaceSet:
         return FaceSet(**{k: getattr(self, k)[idx] for k in FaceSet.__dataclass_fields__})
 
-    def as_detail(self) -> FaceSet:
-        """The same faces marked as detail."""
-        d = {n: getattr(self, n) for n in FaceSet.__dataclass_fields__}
-        d["detail"] = np.ones(len(self), bool)
-        return FaceSet(**d)
-
     def padded(self, k: int = 8) -> FaceSet:
         """The same faces with K = k vertices (the last vertex repeated), so that faces of
         different vertex counts share one array."""
@@ -111,11 +105,6 @@ class FaceSet:
         idx = np.minimum(np.arange(k), kk - 1)
         d = {n: getattr(self, n) for n in FaceSet.__dataclass_fields__}
         d["verts"] = self.verts[:, idx]
-        return FaceSet(**d)
-
-    def shift_groups(self, offset: int) -> FaceSet:
-        d = {k: getattr(self, k) for k in FaceSet.__dataclass_fields__}
-        d["group"] = d["group"] + offset
         return FaceSet(**d)
 
 
@@ -165,9 +154,11 @@ class Groups:
 # ---- face builders (vectorised over N objects) --------------------------------------------
 def box_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np.ndarray,
               z0: np.ndarray, z1: np.ndarray, rgb: np.ndarray, cls: np.ndarray | int,
-              group: np.ndarray, rank: int | np.ndarray = 0, emissive: bool = False) -> FaceSet:
+              group: np.ndarray, rank: int | np.ndarray = 0, emissive: bool | np.ndarray = False,
+              detail: bool | np.ndarray = False) -> FaceSet:
     """The six faces of N boxes: centres xy (N, 2), yaw (N,) rad, length / width (N,) m,
-    bottom / top z0, z1 (N,) m, base colours rgb (N, 3). Returns F = 6N faces (K = 4)."""
+    bottom / top z0, z1 (N,) m, base colours rgb (N, 3); cls / group / rank / emissive /
+    detail per box (scalars broadcast). Returns F = 6N faces (K = 4)."""
     n = len(yaw)
     b = lambda v: np.broadcast_to(np.asarray(v, float), (n,))  # noqa: E731
     length, width, z0, z1 = b(length), b(width), b(z0), b(z1)
@@ -176,28 +167,32 @@ def box_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np.nda
     lat = np.stack([-s, c], -1)
     f, w = fwd * (length / 2)[:, None], lat * (width / 2)[:, None]
     ring = np.stack([xy + f - w, xy + f + w, xy - f + w, xy - f - w], 1)  # (N, 4, 2)
-    corners = np.concatenate([
-        np.concatenate([ring, np.broadcast_to(z0[:, None, None], (n, 4, 1))], -1),
-        np.concatenate([ring, np.broadcast_to(z1[:, None, None], (n, 4, 1))], -1)], 1)
+    corners = np.empty((n, 8, 3))
+    corners[:, :4, :2] = ring
+    corners[:, 4:, :2] = ring
+    corners[:, :4, 2] = z0[:, None]
+    corners[:, 4:, 2] = z1[:, None]
     verts = corners[:, BOX_FACES]  # (N, 6, 4, 3)
-    zero, one = np.zeros(n), np.ones(n)
-    normal = np.stack([
-        np.stack([c, s, zero], -1), np.stack([-s, c, zero], -1), np.stack([-c, -s, zero], -1),
-        np.stack([s, -c, zero], -1), np.stack([zero, zero, one], -1),
-        np.stack([zero, zero, -one], -1)], 1)  # (N, 6, 3)
+    normal = np.zeros((n, 6, 3))
+    normal[:, 0, 0], normal[:, 0, 1] = c, s
+    normal[:, 1, 0], normal[:, 1, 1] = -s, c
+    normal[:, 2, 0], normal[:, 2, 1] = -c, -s
+    normal[:, 3, 0], normal[:, 3, 1] = s, -c
+    normal[:, 4, 2], normal[:, 5, 2] = 1.0, -1.0
     shade = np.where(normal[..., 2] > 0.5, 1.0, np.where(normal[..., 2] < -0.5, 0.45, 0.62 + 0.3
                      * np.maximum(0.0, normal[..., 0] * SUN_XY[0] + normal[..., 1] * SUN_XY[1])))
-    if emissive:
-        shade = np.ones_like(shade)
-    col = np.asarray(rgb, float).reshape(-1, 3)
-    col = np.broadcast_to(col, (n, 3))[:, None, :] * shade[..., None]
+    em = np.broadcast_to(np.asarray(emissive, bool), (n,))
+    shade = np.where(em[:, None], 1.0, shade)
+    col = np.broadcast_to(np.asarray(rgb, float).reshape(-1, 3), (n, 3))[:, None, :] * shade[
+        ..., None]
     return _faceset(verts.reshape(-1, 4, 3), normal.reshape(-1, 3), col.reshape(-1, 3), cls,
-                    np.repeat(group, 6), rank, emissive, 6)
+                    group, rank, em, detail, 6)
 
 
 def panel_faces(center: np.ndarray, facing: np.ndarray, radius: np.ndarray | float,
-                rgb: np.ndarray, cls: int, group: np.ndarray, rank: int, emissive: bool = False,
-                light: np.ndarray | None = None, lamp: np.ndarray | None = None) -> FaceSet:
+                rgb: np.ndarray, cls: int | np.ndarray, group: np.ndarray, rank: int | np.ndarray,
+                emissive: bool | np.ndarray = False, light: np.ndarray | None = None,
+                lamp: np.ndarray | None = None, detail: bool | np.ndarray = False) -> FaceSet:
     """N vertical octagons: centres (N, 3) m, facing yaw (N,) rad (the side they are seen
     from), circumradius (N,) m, colours (N, 3). K = 8."""
     n = len(facing)
@@ -209,24 +204,79 @@ def panel_faces(center: np.ndarray, facing: np.ndarray, radius: np.ndarray | flo
     verts = (center[:, None, :] + r[:, None, None] * (np.cos(a)[None, :, None] * side[:, None]
              + np.sin(a)[None, :, None] * up))
     fs = _faceset(verts, nrm, np.broadcast_to(np.asarray(rgb, float).reshape(-1, 3), (n, 3)),
-                  cls, group, rank, emissive, 1)
+                  cls, group, rank, emissive, detail, 1)
     if light is not None:
         fs = FaceSet(**{**{k: getattr(fs, k) for k in FaceSet.__dataclass_fields__},
                         "light": np.asarray(light, np.int64), "lamp": np.asarray(lamp, np.int8)})
     return fs
 
 
-def _faceset(verts, normal, rgb, cls, group, rank, emissive, rep) -> FaceSet:
+def _faceset(verts, normal, rgb, cls, group, rank, emissive, detail, rep) -> FaceSet:
+    """Faces from per-object attributes (each object owning `rep` consecutive faces)."""
     f = len(verts)
+    n = f // rep
+
+    def per_face(v, dtype):
+        v = np.broadcast_to(np.asarray(v, dtype), (n,))
+        return np.repeat(v, rep) if rep > 1 else v.copy()
+
     return FaceSet(verts=verts, normal=normal, center=verts.mean(1),
-                   rgb=np.asarray(rgb, np.float32),
-                   cls=np.broadcast_to(np.asarray(cls, np.uint8), (f,)).copy(),
-                   group=np.asarray(group, np.int64),
-                   rank=np.broadcast_to(np.asarray(np.repeat(rank, rep) if np.ndim(rank) else rank,
-                                                   np.int8), (f,)).copy(),
-                   emissive=np.full(f, emissive), detail=np.zeros(f, bool),
-                   light=np.full(f, -1, np.int64),
-                   lamp=np.zeros(f, np.int8), nverts=np.full(f, verts.shape[1], np.int8))
+                   rgb=np.asarray(rgb, np.float32), cls=per_face(cls, np.uint8),
+                   group=per_face(group, np.int64), rank=per_face(rank, np.int8),
+                   emissive=per_face(emissive, bool), detail=per_face(detail, bool),
+                   light=np.full(f, -1, np.int64), lamp=np.zeros(f, np.int8),
+                   nverts=np.full(f, verts.shape[1], np.int8))
+
+
+class FaceBatch:
+    """Collects boxes and panels of many kinds, then builds them in one vectorised call each
+    (`build`): far fewer numpy calls per frame than one `box_faces` per part kind."""
+
+    BOX = ("xy", "yaw", "length", "width", "z0", "z1", "rgb", "cls", "group", "rank",
+           "emissive", "detail")
+    PANEL = ("center", "facing", "radius", "rgb", "cls", "group", "rank", "emissive", "detail")
+
+    def __init__(self) -> None:
+        self.boxes: list[list[np.ndarray]] = []
+        self.panels: list[list[np.ndarray]] = []
+
+    @staticmethod
+    def _row(n: int, vals: tuple, vec: dict[int, int]) -> list[np.ndarray]:
+        out = []
+        for k, v in enumerate(vals):
+            width = vec.get(k)
+            shape = (n, width) if width else (n,)
+            a = np.asarray(v, float)
+            if a.shape != shape:
+                a = np.full(shape, float(a)) if a.ndim == 0 else np.broadcast_to(a, shape)
+            out.append(a)
+        return out
+
+    def box(self, xy, yaw, length, width, z0, z1, rgb, cls, group, rank,
+            emissive: bool = False, detail: bool = False) -> None:
+        n = len(yaw)
+        self.boxes.append(self._row(n, (xy, yaw, length, width, z0, z1, rgb, cls, group, rank,
+                                        emissive, detail), {0: 2, 6: 3}))
+
+    def panel(self, center, facing, radius, rgb, cls, group, rank, emissive: bool = False,
+              detail: bool = False) -> None:
+        n = len(facing)
+        self.panels.append(self._row(n, (center, facing, radius, rgb, cls, group, rank,
+                                         emissive, detail), {0: 3, 3: 3}))
+
+    def build(self) -> list[FaceSet]:
+        out = []
+        if self.boxes:
+            c = [np.concatenate(col) for col in zip(*self.boxes, strict=True)]
+            out.append(box_faces(c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7].astype(np.uint8),
+                                 c[8].astype(np.int64), c[9].astype(np.int8), c[10] > 0.5,
+                                 c[11] > 0.5))
+        if self.panels:
+            c = [np.concatenate(col) for col in zip(*self.panels, strict=True)]
+            out.append(panel_faces(c[0], c[1], c[2], c[3], c[4].astype(np.uint8),
+                                   c[5].astype(np.int64), c[6].astype(np.int8), c[7] > 0.5,
+                                   detail=c[8] > 0.5))
+        return out
 
 
 def _hash_pick(ids: np.ndarray, n: int, salt: int = 0) -> np.ndarray:
@@ -237,10 +287,11 @@ def _hash_pick(ids: np.ndarray, n: int, salt: int = 0) -> np.ndarray:
 
 def vehicle_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np.ndarray,
                   height: np.ndarray, body_rgb: np.ndarray, group: np.ndarray,
-                  role: np.ndarray) -> list[FaceSet]:
+                  role: np.ndarray, batch: FaceBatch | None = None) -> list[FaceSet]:
     """Cars (chassis, body, glass cabin, head / tail lamps), trucks (role 3 or longer than
-    6 m: cab and cargo box) and emergency vehicles (role 2: white, red / blue light bar)."""
-    out: list[FaceSet] = []
+    6 m: cab and cargo box) and emergency vehicles (role 2: white, red / blue light bar).
+    Adds to `batch` and returns [] when one is given, else builds the faces."""
+    out = batch if batch is not None else FaceBatch()
     fwd = np.stack([np.cos(yaw), np.sin(yaw)], -1)
     truck = (role == 3) | (length > 6.0)
     emerg = (role == 2) & ~truck
@@ -248,102 +299,98 @@ def vehicle_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np
     car = ~truck
     if car.any():
         i = np.flatnonzero(car)
-        L, W, H, p, h = length[i], width[i], height[i], xy[i], yaw[i]
+        L, W, H, p, h, g = length[i], width[i], height[i], xy[i], yaw[i], group[i]
         cls = S.VEHICLE
-        out.append(box_faces(p, h, L * 0.9, W * 0.92, 0.0, 0.32, (22, 22, 24), cls, group[i],
-                             0).as_detail())
-        out.append(box_faces(p, h, L, W, 0.3, 0.62 * H, body_rgb[i], cls, group[i], 1))
-        out.append(box_faces(p - fwd[i] * (0.08 * L)[:, None], h, L * 0.5, W * 0.86, 0.62 * H, H,
-                             np.asarray(GLASS_RGB) * 0.5 + body_rgb[i] * 0.25, cls, group[i], 2))
-        out += _lamps(p, h, L, W, 0.48 * H, group[i])
+        out.box(p, h, L * 0.9, W * 0.92, 0.0, 0.32, (22, 22, 24), cls, g, 0, detail=True)
+        out.box(p, h, L, W, 0.3, 0.62 * H, body_rgb[i], cls, g, 1)
+        out.box(p - fwd[i] * (0.08 * L)[:, None], h, L * 0.5, W * 0.86, 0.62 * H, H,
+                np.asarray(GLASS_RGB) * 0.5 + body_rgb[i] * 0.25, cls, g, 2)
+        _lamps(out, p, h, L, W, 0.48 * H, g)
         j = np.flatnonzero(emerg[i])
         if len(j):
             for side, col in ((-1.0, (255, 30, 30)), (1.0, (40, 80, 255))):
                 c = p[j] - fwd[i][j] * (0.08 * L[j])[:, None] + side * lateral(h[j]) * (
                     0.22 * W[j])[:, None]
-                out.append(box_faces(c, h[j], 0.35, 0.4 * W[j], H[j], H[j] + 0.16, col, cls,
-                                     group[i][j], 3, emissive=True))
+                out.box(c, h[j], 0.35, 0.4 * W[j], H[j], H[j] + 0.16, col, cls, g[j], 3,
+                        emissive=True)
     if truck.any():
         i = np.flatnonzero(truck)
-        L, W, H, p, h = length[i], width[i], np.maximum(height[i], 2.8), xy[i], yaw[i]
+        L, W, H, p, h, g = length[i], width[i], np.maximum(height[i], 2.8), xy[i], yaw[i], group[i]
         cls = S.TRUCK
         cab = p + fwd[i] * (L / 2 - 1.1)[:, None]
         cargo = p - fwd[i] * 1.15
-        out.append(box_faces(p, h, L * 0.95, W * 0.9, 0.0, 0.5, (22, 22, 24), cls, group[i],
-                             0).as_detail())
-        out.append(box_faces(cab, h, 2.2, W, 0.45, 0.55 * H, body_rgb[i], cls, group[i], 1))
-        out.append(box_faces(cab + fwd[i] * 0.1, h, 2.0, W * 0.95, 0.55 * H, 0.8 * H,
-                             np.asarray(GLASS_RGB) * 0.6 + body_rgb[i] * 0.2, cls, group[i], 2))
-        out.append(box_faces(cargo, h, L - 2.4, W, 0.5, H, (212, 212, 206), cls, group[i], 1))
-        out += _lamps(p, h, L, W, 0.3 * H, group[i])
-    return out
+        out.box(p, h, L * 0.95, W * 0.9, 0.0, 0.5, (22, 22, 24), cls, g, 0, detail=True)
+        out.box(cab, h, 2.2, W, 0.45, 0.55 * H, body_rgb[i], cls, g, 1)
+        out.box(cab + fwd[i] * 0.1, h, 2.0, W * 0.95, 0.55 * H, 0.8 * H,
+                np.asarray(GLASS_RGB) * 0.6 + body_rgb[i] * 0.2, cls, g, 2)
+        out.box(cargo, h, L - 2.4, W, 0.5, H, (212, 212, 206), cls, g, 1)
+        _lamps(out, p, h, L, W, 0.3 * H, g)
+    return [] if batch is not None else out.build()
 
 
-def _lamps(p, h, L, W, z, group) -> list[FaceSet]:
+def _lamps(out: FaceBatch, p, h, L, W, z, group) -> None:
     """Head (front) and tail (rear) lamp panels of vehicles."""
     fwd = np.stack([np.cos(h), np.sin(h)], -1)
     lat = lateral(h)
-    out = []
     for sign, col, facing in ((1.0, (240, 240, 215), h), (-1.0, (210, 25, 20), h + np.pi)):
         for side in (-1.0, 1.0):
             c2 = p + fwd * (sign * (L / 2 + 0.01))[:, None] + lat * (side * 0.34 * W)[:, None]
             c3 = np.concatenate([c2, z[:, None]], -1)
-            out.append(panel_faces(c3, facing, 0.12, col, S.VEHICLE, group, 5,
-                                   emissive=True).as_detail())
-    return out
+            out.panel(c3, facing, 0.12, col, S.VEHICLE, group, 5, emissive=True, detail=True)
 
 
-def person_faces(xy: np.ndarray, yaw: np.ndarray, height: np.ndarray, ids: np.ndarray,
-                 group: np.ndarray, z0: float = 0.0, cls: int = S.PEDESTRIAN,
-                 legs: bool = True) -> list[FaceSet]:
+def person_faces(out: FaceBatch, xy: np.ndarray, yaw: np.ndarray, height: np.ndarray,
+                 ids: np.ndarray, group: np.ndarray, z0: float = 0.0, cls: int = S.PEDESTRIAN,
+                 legs: bool = True) -> None:
     """Pedestrians (or riders standing at z0): legs, torso (shirt colour by id), head (skin)."""
     H = height
     shirt, skin = SHIRT_RGB[_hash_pick(ids, len(SHIRT_RGB), 1)], SKIN_RGB[
         _hash_pick(ids, len(SKIN_RGB), 2)]
     trousers = TROUSER_RGB[_hash_pick(ids, len(TROUSER_RGB), 3)]
-    out = []
     if legs:
-        out.append(box_faces(xy, yaw, 0.26, 0.36, z0, z0 + 0.47 * H, trousers, cls, group, 0))
-    out.append(box_faces(xy, yaw, 0.3, 0.48, z0 + 0.47 * H, z0 + 0.82 * H, shirt, cls, group, 1))
-    out.append(box_faces(xy, yaw, 0.22, 0.22, z0 + 0.85 * H, z0 + H, skin, cls, group, 2))
-    return out
+        out.box(xy, yaw, 0.26, 0.36, z0, z0 + 0.47 * H, trousers, cls, group, 0)
+    out.box(xy, yaw, 0.3, 0.48, z0 + 0.47 * H, z0 + 0.82 * H, shirt, cls, group, 1)
+    out.box(xy, yaw, 0.22, 0.22, z0 + 0.85 * H, z0 + H, skin, cls, group, 2)
 
 
-def actor_faces(actors: ActorTable, group0: int) -> tuple[list[FaceSet], list[FaceSet], Groups]:
-    """Faces of every actor but the ego (row 0): quads, panels and one group per actor."""
+def actor_faces(actors: ActorTable, group0: int) -> tuple[list[FaceSet], Groups]:
+    """Faces of every actor but the ego (row 0) and one group per actor (ids group0 + row - 1)
+    with footprints and bounding spheres."""
     sel = np.arange(1, len(actors))
     g = group0 + np.arange(len(sel))
     kind, xy, h = actors.kind[sel], actors.xy[sel], actors.heading[sel]
     L, W, H = actors.length[sel], actors.width[sel], actors.height[sel]
     ids, role = actors.id[sel], actors.role[sel]
-    quads: list[FaceSet] = []
+    out = FaceBatch()
     veh = kind == ActorKind.VEHICLE
     if veh.any():
         i = np.flatnonzero(veh)
-        quads += vehicle_faces(xy[i], h[i], L[i], W[i], H[i],
-                               CAR_RGB[_hash_pick(ids[i], len(CAR_RGB))], g[i], role[i])
+        vehicle_faces(xy[i], h[i], L[i], W[i], H[i], CAR_RGB[_hash_pick(ids[i], len(CAR_RGB))],
+                      g[i], role[i], out)
     ped = kind == ActorKind.PEDESTRIAN
     if ped.any():
         i = np.flatnonzero(ped)
-        quads += person_faces(xy[i], h[i], np.clip(H[i], 1.2, 2.0), ids[i], g[i])
+        person_faces(out, xy[i], h[i], np.clip(H[i], 1.2, 2.0), ids[i], g[i])
     bike = kind == ActorKind.BICYCLE
     if bike.any():
         i = np.flatnonzero(bike)
-        quads.append(box_faces(xy[i], h[i], np.maximum(L[i], 1.6), 0.14, 0.05, 0.95,
-                               (35, 35, 40), S.BICYCLE, g[i], 0))
-        quads += person_faces(xy[i], h[i], np.full(len(i), 1.25), ids[i], g[i], 0.5, S.RIDER,
-                              legs=False)
-        quads.append(box_faces(xy[i], h[i], 0.3, 0.34, 0.5, 0.5 + 0.47 * 1.25, (40, 45, 70),
-                               S.RIDER, g[i], 1))
+        out.box(xy[i], h[i], np.maximum(L[i], 1.6), 0.14, 0.05, 0.95, (35, 35, 40), S.BICYCLE,
+                g[i], 0)
+        person_faces(out, xy[i], h[i], np.full(len(i), 1.25), ids[i], g[i], 0.5, S.RIDER,
+                     legs=False)
+        out.box(xy[i], h[i], 0.3, 0.34, 0.5, 0.5 + 0.47 * 1.25, (40, 45, 70), S.RIDER, g[i], 1)
     other = kind == ActorKind.STATIC
     if other.any():
         i = np.flatnonzero(other)
-        quads.append(box_faces(xy[i], h[i], L[i], W[i], 0.0, np.maximum(H[i], 0.5),
-                               (150, 120, 60), S.STATIC, g[i], 0))
-    panels = [q for q in quads if q.verts.shape[1] == PANEL_K]
-    quads = [q for q in quads if q.verts.shape[1] == 4]
-    groups = Groups(xy.copy(), h.copy(), np.stack([L / 2, W / 2], -1))
-    return quads, panels, groups
+        out.box(xy[i], h[i], L[i], W[i], 0.0, np.maximum(H[i], 0.5), (150, 120, 60), S.STATIC,
+                g[i], 0)
+    tall = np.where(kind == ActorKind.VEHICLE, np.maximum(H, np.where(
+        (role == 3) | (L > 6.0), 2.8, 0.0)) + 0.2, np.maximum(H, 1.8))
+    sphere = np.concatenate([xy, tall[:, None] / 2,
+                             np.sqrt((L / 2) ** 2 + (W / 2) ** 2 + (tall / 2) ** 2)[:, None]
+                             + 0.3], 1)
+    groups = Groups(xy.copy(), h.copy(), np.stack([L / 2, W / 2], -1), sphere)
+    return out.build(), groups
 
 
 # ---- static geometry ----------------------------------------------------------------------
@@ -490,6 +537,7 @@ def static_faces(m: Map) -> tuple[FaceSet, FaceSet, Groups]:
         fs = vehicle_faces(pk.center[sel], pk.yaw[sel], pk.size[sel, 0], pk.size[sel, 1],
                            pk.size[sel, 2], CAR_RGB[_hash_pick(idx[sel] + 7, len(CAR_RGB))],
                            g[sel], np.zeros(len(sel), np.int64))
+        fs = [f for f in fs if len(f)]
         quads += [f for f in fs if f.verts.shape[1] == 4]
         panels += [f for f in fs if f.verts.shape[1] == PANEL_K]
     sel = np.flatnonzero(pk.kind == PropKind.POLE)
@@ -507,7 +555,7 @@ def static_faces(m: Map) -> tuple[FaceSet, FaceSet, Groups]:
             _hash_pick(idx[sel], 3)]
         quads.append(box_faces(c, y, 3.0, 3.0, 2.0, hh - 0.6, leaf, S.VEGETATION, g[sel], 1))
         quads.append(box_faces(c, y + np.pi / 4, 2.2, 2.2, hh - 1.4, hh + 0.4, leaf * 1.1,
-                               S.VEGETATION, g[sel], 2).as_detail())
+                               S.VEGETATION, g[sel], 2, detail=True))
     n0 = len(pk)
     # traffic lights: pole with a low head (group n0 + 2k), arm with an overhead head (+1)
     for k, x in enumerate(m.lights):
@@ -622,10 +670,8 @@ class Scene:
             rgb[lit] = np.where(on[:, None], LAMP_LIT[p.lamp[lit]], LAMP_DIM[p.lamp[lit]])
             p = FaceSet(**{**{k: getattr(p, k) for k in FaceSet.__dataclass_fields__},
                            "rgb": rgb.astype(np.float32)})
-        aq, ap, ag = actor_faces(actors, len(geo.groups))
-        ag = Groups(ag.xy, ag.yaw, ag.half, np.zeros((len(ag), 4))).with_spheres(
-            [f.shift_groups(-len(geo.groups)) for f in aq + ap])
-        faces = FaceSet.concat([p, *(f.padded(PANEL_K) for f in aq + ap)])
+        af, ag = actor_faces(actors, len(geo.groups))
+        faces = FaceSet.concat([p, *(f.padded(PANEL_K) for f in af)])
         return Scene(m, ego_xy, float(ego_heading), actors, np.asarray(light_state), geo, faces,
                      Groups.concat([geo.groups, ag]))
 
