@@ -81,12 +81,21 @@ class _SpecConst:
     haze_alpha: np.ndarray  # (rows, W, 1) float32 blend towards the horizon colour
 
 
-_SPEC_CACHE: dict[CameraSpec, _SpecConst] = {}
+CACHE_SIZE = 64  # entries per cache of per-spec / per-look constants
+_SPEC_CACHE: dict[tuple[CameraSpec, float], _SpecConst] = {}
 _SKY_CACHE: dict[tuple, np.ndarray] = {}
 
 
+def _remember(cache: dict, key, value):
+    """Store in a small insertion-ordered cache, dropping the oldest entry when full."""
+    if len(cache) >= CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+    return value
+
+
 def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
-    hit = _SPEC_CACHE.get(spec)
+    hit = _SPEC_CACHE.get((spec, far_m))
     if hit is not None:
         return hit
     W, H = spec.width, spec.height
@@ -111,8 +120,7 @@ def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
     a = np.clip((depth[h0:h1] - haze0) / (far_m - haze0), 0.0, 1.0) * mask[h0:h1]
     sc = _SpecConst(K, depth, mask, r_g, r_a, r_mip, (h0, h1),
                     (0.85 * a).astype(np.float32)[..., None])
-    _SPEC_CACHE[spec] = sc
-    return sc
+    return _remember(_SPEC_CACHE, (spec, far_m), sc)
 
 
 _BEAM_CACHE: dict[CameraSpec, np.ndarray] = {}
@@ -136,19 +144,19 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
     b = np.exp(-np.maximum(x, 0.0) / 20.0) * np.clip((half - y) / (0.4 * half), 0.0, 1.0)
     b = np.where((x > 0) & sc.ground_mask[sc.row_ground:], b, 0.0)
     hit = b.astype(np.float32)[..., None]
-    _BEAM_CACHE[spec] = hit
-    return hit
+    return _remember(_BEAM_CACHE, spec, hit)
 
 
 def _sky(spec: CameraSpec, look: Look, row_horizon: int) -> np.ndarray:
-    key = (spec.width, spec.height, look.sky_top, look.sky_bottom, row_horizon)
+    key = (spec.width, spec.height, tuple(map(int, look.sky_top)),
+           tuple(map(int, look.sky_bottom)), row_horizon)
     hit = _SKY_CACHE.get(key)
     if hit is None:
         t = np.clip(np.arange(spec.height) / max(row_horizon, 1), 0.0, 1.0)[:, None]
         col = (1 - t) * np.asarray(look.sky_top, float) + t * np.asarray(look.sky_bottom, float)
         hit = np.ascontiguousarray(np.broadcast_to(col[:, None, :].astype(np.uint8),
                                                    (spec.height, spec.width, 3)))
-        _SKY_CACHE[key] = hit
+        _remember(_SKY_CACHE, key, hit)
     return hit
 
 
