@@ -270,6 +270,46 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
     return idx, polys, depth
 
 
+BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
+
+
+def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """Far-to-near sort keys (G,) m for groups seen from `cam_xy` (2,).
+
+    Every group's key is the ground distance to its footprint. That orders boxes of similar
+    size well but fails for a small object in front of a long facade seen obliquely (the
+    facade's nearest point is nearer than the object). So for each visible small group, the
+    ray from the camera to its centre is tested against every visible big footprint: a big
+    group the ray crosses before the centre must be drawn after it (key above the big one's),
+    one the ray meets beyond the centre before it (key below)."""
+    key = groups.distance(cam_xy)
+    half = groups.half[visible]
+    big = half.max(1) > BIG_M
+    B, Sg = visible[big], visible[~big]
+    if len(B) == 0 or len(Sg) == 0:
+        return key
+    d = groups.xy[Sg] - cam_xy  # (S, 2) rays, t = 1 at the centres
+    c, s = np.cos(groups.yaw[B]), np.sin(groups.yaw[B])
+    o = cam_xy - groups.xy[B]  # (B, 2)
+    t_lo, t_hi = [], []
+    for oa, da, h in ((o[:, 0] * c + o[:, 1] * s, d[:, :1] * c + d[:, 1:] * s, groups.half[B, 0]),
+                      (-o[:, 0] * s + o[:, 1] * c, -d[:, :1] * s + d[:, 1:] * c,
+                       groups.half[B, 1])):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (-h - oa) / da, (h - oa) / da
+        inside = np.abs(oa) <= h
+        par = da == 0
+        t_lo.append(np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)))
+        t_hi.append(np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)))
+    tmin, tmax = np.maximum(*t_lo), np.minimum(*t_hi)
+    hit = tmax >= np.maximum(tmin, 0.0)
+    kb = key[B][None, :]
+    lower = np.where(hit & (tmax <= 1.0), kb + 0.01, -np.inf).max(1)  # big one in front
+    upper = np.where(hit & (tmin >= 1.0), kb - 0.01, np.inf).min(1)  # big one behind
+    key[Sg] = np.maximum(np.minimum(key[Sg], upper), lower)
+    return key
+
+
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, depth: bool = True,
                   semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
                   min_area_px: float = 1.5, detail_m: float = 35.0) -> CameraImage:
@@ -347,8 +387,9 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
     idx, polys, dvals = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis,
                                        detail_m)
     if len(idx):
-        gdist = scene.groups.distance(cam_w[:2])
-        order = np.lexsort((fs.rank[idx], -gdist[fs.group[idx]])).tolist()
+        fg = fs.group[idx]
+        gkey = painter_keys(scene.groups, cam_w[:2], np.unique(fg))
+        order = np.lexsort((fs.rank[idx], -gkey[fg])).tolist()
         cols = fs.rgb[idx]
         if look.ambient != 1.0:
             cols = cols * np.where(fs.emissive[idx], 1.0, look.ambient)[:, None]

@@ -201,3 +201,23 @@ def test_look_night_and_fog(world) -> None:
     fog = render_camera(sc, FRONT, Look(fog_distance_m=20.0))
     far = day.depth > 60.0
     assert np.abs(fog.rgb[far].astype(int) - (190, 195, 200)).mean() < 10
+
+
+def test_small_object_in_front_of_a_long_facade_stays_visible(world) -> None:
+    """A box on the camera side of a long wall seen obliquely: the wall's nearest point is
+    closer than the box, yet the box is in front of it along every ray that meets both."""
+    spec = CameraSpec("CAM_FRONT", 0.8, 0.0, 1.6, fov=90.0, width=352, height=192)
+    wall = (25.0, 7.0, 40.0, 2.0, 6.0, 51)  # x 5..45 m, inner face 6 m right of the ego
+    box = (12.0, 3.0, 1.0, 1.0, 2.5, 52)  # ray through it meets the wall at x ~ 24 m
+    only_box = render_camera(_scene(world, [box]), spec)
+    both = render_camera(_scene(world, [wall, box]), spec)
+    uv, _ = spec.project_ego(np.array([[11.5, 3.0, 1.2]]))  # its rear face centre
+    u, v = uv[0].round().astype(int)
+    assert np.array_equal(both.rgb[v, u], only_box.rgb[v, u])
+    # and behind the wall the box disappears
+    hidden = (30.0, 12.0, 1.0, 1.0, 2.5, 53)
+    uv, _ = spec.project_ego(np.array([[29.5, 12.0, 1.2]]))
+    u, v = uv[0].round().astype(int)
+    w_only = render_camera(_scene(world, [wall]), spec)
+    assert np.array_equal(render_camera(_scene(world, [wall, hidden]), spec).rgb[v, u],
+                          w_only.rgb[v, u])
