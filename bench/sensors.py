@@ -2,8 +2,9 @@
 pedestrians, the ego on a route, ~100 steps in): all six cameras (RGB) at 704x384 and at
 1600x900, and the top-down BEV (400x400). Medians over repetitions, one core.
 Prints one JSON object as its last line: cams6_704x384_ms, cams6_1600x900_ms, bev_ms,
-lidar_ms (null here: the LiDAR benchmark is its own), plus context (the scene snapshot cost and
-the six cameras with depth and semantics too).
+lidar_ms (null here: the LiDAR benchmark is its own), plus context: scene_ms (the per-frame
+snapshot all cameras share), the six cameras with depth and semantics too, without
+anti-aliasing, and the fastest repetition. Configurations are timed interleaved.
 """
 
 from __future__ import annotations
@@ -29,14 +30,18 @@ from sim.topdown import TopDownRenderer, View
 cv2.setNumThreads(1)
 
 
-def median_ms(fn, reps: int) -> float:
-    fn()  # warm caches
-    ts = []
+def interleaved_ms(fns: dict, reps: int) -> dict[str, list[float]]:
+    """Time each function once per repetition, interleaved (so that load changes on a shared
+    machine hit every configuration alike). Returns {name: [ms per repetition]}."""
+    for fn in fns.values():
+        fn()  # warm caches
+    out: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(ts))
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            out[k].append(1000.0 * (time.perf_counter() - t0))
+    return out
 
 
 def main() -> None:
@@ -49,24 +54,25 @@ def main() -> None:
     small, big = rig(704, 384), rig(1600, 900)
 
     def cams(specs, **kw):
-        return lambda: [render_camera(scene, s, depth=False, semantic=False, **kw) for s in specs]
+        return lambda: [render_camera(scene, sp, depth=False, semantic=False, **kw)
+                        for sp in specs]
 
-    out = {
-        "cams6_704x384_ms": round(median_ms(cams(small), args.reps), 2),
-        "cams6_1600x900_ms": round(median_ms(cams(big), max(args.reps // 3, 3)), 2),
-        "lidar_ms": None,
-    }
     td = TopDownRenderer(world.map)
     a = world.actors()
     actors = {"xy": a.xy, "heading": a.heading, "length": a.length, "width": a.width,
               "kind": a.kind, "ego": a.id == 0}
     view = View(400, 400, 0.25, (float(world.ego.x), float(world.ego.y)))
-    out["bev_ms"] = round(median_ms(lambda: td.render(view, actors, world.light_state),
-                                    args.reps), 2)
-    out["scene_ms"] = round(median_ms(lambda: Scene.from_world(world), args.reps), 2)
-    out["cams6_704x384_rgb_depth_sem_ms"] = round(median_ms(
-        lambda: [render_camera(scene, s) for s in small], args.reps), 2)
-    out["cams6_704x384_no_aa_ms"] = round(median_ms(cams(small, antialias=False), args.reps), 2)
+    t = interleaved_ms({
+        "cams6_704x384_ms": cams(small),
+        "cams6_1600x900_ms": cams(big),
+        "bev_ms": lambda: td.render(view, actors, world.light_state),
+        "scene_ms": lambda: Scene.from_world(world),
+        "cams6_704x384_rgb_depth_sem_ms": lambda: [render_camera(scene, sp) for sp in small],
+        "cams6_704x384_no_aa_ms": cams(small, antialias=False),
+    }, args.reps)
+    out = {k: round(float(np.median(v)), 2) for k, v in t.items()}
+    out["lidar_ms"] = None
+    out["cams6_704x384_min_ms"] = round(float(np.min(t["cams6_704x384_ms"])), 2)
     out["faces_in_scene"] = len(scene.faces)
     print(json.dumps(out))
 
