@@ -221,3 +221,17 @@ def test_small_object_in_front_of_a_long_facade_stays_visible(world) -> None:
     w_only = render_camera(_scene(world, [wall]), spec)
     assert np.array_equal(render_camera(_scene(world, [wall, hidden]), spec).rgb[v, u],
                           w_only.rgb[v, u])
+
+
+def test_back_camera_sees_behind_and_rendering_is_pure(world) -> None:
+    sc = _scene(world, [(-12.0, 0.0, 4.5, 2.0, 1.5, 61)])
+    back = DEFAULT_RIG[4]
+    a = render_camera(sc, back)
+    b = render_camera(sc, back)
+    assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
+    assert np.array_equal(a.semantic, b.semantic)
+    uv, z = back.project_ego(np.array([[-9.75, 0.0, 0.8]]))  # the box's front face centre
+    u, v = uv[0].round().astype(int)
+    assert z[0] == pytest.approx(7.75)
+    assert a.semantic[v, u] == SemanticClass.VEHICLE
+    assert a.depth[v, u] == pytest.approx(7.75, abs=0.3)
