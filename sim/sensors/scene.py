@@ -305,7 +305,7 @@ def vehicle_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np
         out.box(p, h, L, W, 0.3, 0.62 * H, body_rgb[i], cls, g, 1)
         out.box(p - fwd[i] * (0.08 * L)[:, None], h, L * 0.5, W * 0.86, 0.62 * H, H,
                 np.asarray(GLASS_RGB) * 0.5 + body_rgb[i] * 0.25, cls, g, 2)
-        _lamps(out, p, h, L, W, 0.48 * H, g)
+        _lamps(out, p, h, L, W, 0.48 * H, g, S.VEHICLE)
         j = np.flatnonzero(emerg[i])
         if len(j):
             for side, col in ((-1.0, (255, 30, 30)), (1.0, (40, 80, 255))):
@@ -324,11 +324,11 @@ def vehicle_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np
         out.box(cab + fwd[i] * 0.1, h, 2.0, W * 0.95, 0.55 * H, 0.8 * H,
                 np.asarray(GLASS_RGB) * 0.6 + body_rgb[i] * 0.2, cls, g, 2)
         out.box(cargo, h, L - 2.4, W, 0.5, H, (212, 212, 206), cls, g, 1)
-        _lamps(out, p, h, L, W, 0.3 * H, g)
+        _lamps(out, p, h, L, W, 0.3 * H, g, S.TRUCK)
     return [] if batch is not None else out.build()
 
 
-def _lamps(out: FaceBatch, p, h, L, W, z, group) -> None:
+def _lamps(out: FaceBatch, p, h, L, W, z, group, cls: int) -> None:
     """Head (front) and tail (rear) lamp panels of vehicles."""
     fwd = np.stack([np.cos(h), np.sin(h)], -1)
     lat = lateral(h)
@@ -336,7 +336,7 @@ def _lamps(out: FaceBatch, p, h, L, W, z, group) -> None:
         for side in (-1.0, 1.0):
             c2 = p + fwd * (sign * (L / 2 + 0.01))[:, None] + lat * (side * 0.34 * W)[:, None]
             c3 = np.concatenate([c2, z[:, None]], -1)
-            out.panel(c3, facing, 0.12, col, S.VEHICLE, group, 5, emissive=True, detail=True)
+            out.panel(c3, facing, 0.12, col, cls, group, 5, emissive=True, detail=True)
 
 
 def person_faces(out: FaceBatch, xy: np.ndarray, yaw: np.ndarray, height: np.ndarray,
