@@ -1,0 +1,424 @@
+"""The camera rasteriser: a pure function of a `Scene` and a `CameraSpec`.
+
+Per camera:
+1. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
+   is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
+   distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient) above
+   the horizon; the ground's depth and the sky mask depend on the spec only and are cached;
+2. faces (boxes' quads, lamp and sign octagons): one vectorised pass transforms every face of
+   the scene into the camera frame, drops back faces and faces outside the frustum or beyond
+   `far_m`, clips the few that cross the near plane (z = NEAR_M, Sutherland-Hodgman) or leave a
+   wide guard band, projects them and fills them far to near (painter's order by each object's
+   footprint distance, then by part rank) with `cv2.fillConvexPoly`;
+3. depth (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids
+   come from the same pass; fog blends with depth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sim.sensors.camera import CameraSpec
+from sim.sensors.scene import FaceSet, Scene
+from sim.sensors.semantic import SemanticClass
+
+NEAR_M = 0.1
+SKY_DEPTH_M = 1000.0  # CARLA's depth camera far value
+MIP_DEPTH_M = 25.0  # ground rows farther than this sample the 1/4 resolution texture
+SHIFT = 4  # fixed-point bits for OpenCV drawing
+GUARD = 8000.0  # px: projected vertices beyond this band around the image get clipped in 2D
+
+
+@dataclass(frozen=True)
+class Look:
+    """How the scene is lit and what the air does (the weather module produces one).
+
+    ambient: 0..1 multiplies every non-emissive colour (1 = noon daylight);
+    sky_top / sky_bottom: RGB of the sky gradient at the top of the image / at the horizon;
+    fog_distance_m: e-folding distance of fog (inf: none), fog_rgb its colour;
+    road_darkening: 0..1 darkens the ground (wet roads);
+    night: lamps (traffic lights, head / tail lights) stay lit at full brightness while the
+    rest follows `ambient` (emissive faces ignore ambient at any time).
+    """
+
+    ambient: float = 1.0
+    sky_top: tuple[int, int, int] = (95, 145, 215)
+    sky_bottom: tuple[int, int, int] = (200, 220, 240)
+    fog_distance_m: float = math.inf
+    fog_rgb: tuple[int, int, int] = (190, 195, 200)
+    road_darkening: float = 0.0
+    night: bool = False
+
+
+DEFAULT_LOOK = Look()
+
+
+@dataclass(frozen=True)
+class CameraImage:
+    """One camera's images: rgb (H, W, 3) uint8 RGB; depth (H, W) float32 optical-axis depth
+    in metres (sky SKY_DEPTH_M); semantic (H, W) uint8 SemanticClass ids. depth / semantic
+    are None when not requested."""
+
+    rgb: np.ndarray
+    depth: np.ndarray | None
+    semantic: np.ndarray | None
+
+
+# ---- per-spec constants -------------------------------------------------------------------
+@dataclass(frozen=True)
+class _SpecConst:
+    K: np.ndarray
+    ground_depth: np.ndarray  # (H, W) float32 optical z of the ground, SKY_DEPTH_M for sky
+    ground_mask: np.ndarray  # (H, W) bool
+    row_ground: int  # first row holding any ground pixel
+    row_all_ground: int  # first row from which every pixel is ground
+    row_mip: int  # rows [row_ground, row_mip) use the low-res texture
+    haze_rows: tuple[int, int]
+    haze_alpha: np.ndarray  # (rows, W, 1) float32 blend towards the horizon colour
+
+
+CACHE_SIZE = 64  # entries per cache of per-spec / per-look constants
+_SPEC_CACHE: dict[tuple[CameraSpec, float], _SpecConst] = {}
+_SKY_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def _remember(cache: dict, key, value):
+    """Store in a small insertion-ordered cache, dropping the oldest entry when full."""
+    if len(cache) >= CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+    return value
+
+
+def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
+    hit = _SPEC_CACHE.get((spec, far_m))
+    if hit is not None:
+        return hit
+    W, H = spec.width, spec.height
+    K = spec.intrinsics()
+    c2e = spec.cam_to_ego()
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    dz = rays @ c2e[2, :3]  # ego-z component of each ray (optical z = 1)
+    mask = dz < -1e-9
+    with np.errstate(divide="ignore"):
+        t = np.where(mask, -spec.z / np.where(mask, dz, -1.0), SKY_DEPTH_M)
+    depth = np.minimum(t, SKY_DEPTH_M).astype(np.float32)
+    rows_any = np.flatnonzero(mask.any(1))
+    rows_all = np.flatnonzero(mask.all(1))
+    r_g = int(rows_any[0]) if len(rows_any) else H
+    r_a = int(rows_all[0]) if len(rows_all) else H
+    near_rows = np.flatnonzero(np.where(mask, depth, 0).max(1) < MIP_DEPTH_M)
+    r_mip = max(int(near_rows[near_rows >= r_g][0]) if (near_rows >= r_g).any() else H, r_g)
+    haze0 = 0.5 * far_m
+    far_rows = np.flatnonzero((mask & (depth > haze0)).any(1))
+    h0, h1 = (int(far_rows[0]), int(far_rows[-1]) + 1) if len(far_rows) else (r_g, r_g)
+    a = np.clip((depth[h0:h1] - haze0) / (far_m - haze0), 0.0, 1.0) * mask[h0:h1]
+    sc = _SpecConst(K, depth, mask, r_g, r_a, r_mip, (h0, h1),
+                    (0.85 * a).astype(np.float32)[..., None])
+    return _remember(_SPEC_CACHE, (spec, far_m), sc)
+
+
+_BEAM_CACHE: dict[CameraSpec, np.ndarray] = {}
+
+
+def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
+    """Headlight intensity 0..1 on the ground rows (rows row_ground.., W, 1) float32: a cone
+    ahead of the ego (ego frame x 2.5 .. ~45 m), fading with distance and at its edges."""
+    hit = _BEAM_CACHE.get(spec)
+    if hit is not None:
+        return hit
+    W, H = spec.width, spec.height
+    K, c2e = sc.K, spec.cam_to_ego()
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(sc.row_ground, H, dtype=float))
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    d = rays @ c2e[:3, :3].T
+    tt = sc.ground_depth[sc.row_ground:].astype(float)
+    p = c2e[:3, 3] + d * tt[..., None]
+    x, y = p[..., 0] - 2.5, np.abs(p[..., 1])
+    half = 1.0 + 0.35 * np.maximum(x, 0.0)
+    b = np.exp(-np.maximum(x, 0.0) / 20.0) * np.clip((half - y) / (0.4 * half), 0.0, 1.0)
+    b = np.where((x > 0) & sc.ground_mask[sc.row_ground:], b, 0.0)
+    hit = b.astype(np.float32)[..., None]
+    return _remember(_BEAM_CACHE, spec, hit)
+
+
+def _sky(spec: CameraSpec, look: Look, row_horizon: int) -> np.ndarray:
+    key = (spec.width, spec.height, tuple(map(int, look.sky_top)),
+           tuple(map(int, look.sky_bottom)), row_horizon)
+    hit = _SKY_CACHE.get(key)
+    if hit is None:
+        t = np.clip(np.arange(spec.height) / max(row_horizon, 1), 0.0, 1.0)[:, None]
+        col = (1 - t) * np.asarray(look.sky_top, float) + t * np.asarray(look.sky_bottom, float)
+        hit = np.ascontiguousarray(np.broadcast_to(col[:, None, :].astype(np.uint8),
+                                                   (spec.height, spec.width, 3)))
+        _remember(_SKY_CACHE, key, hit)
+    return hit
+
+
+# ---- clipping -----------------------------------------------------------------------------
+def clip_polygon(poly: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman against one plane: keep the part of a convex polygon `poly` (k, D)
+    whose signed plane distances `dist` (k,) are >= 0. Returns (m, D), m may be 0."""
+    out = []
+    k = len(poly)
+    for i in range(k):
+        j = (i + 1) % k
+        a, b = dist[i], dist[j]
+        if a >= 0:
+            out.append(poly[i])
+        if (a >= 0) != (b >= 0):
+            out.append(poly[i] + (poly[j] - poly[i]) * (a / (a - b)))
+    return np.array(out).reshape(-1, poly.shape[1])
+
+
+def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
+    """Clip a convex polygon (k, 3) in the camera frame to z >= near."""
+    return clip_polygon(poly_cam, poly_cam[:, 2] - near)
+
+
+def clip_rect(poly_px: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Clip a convex polygon of pixels (k, D >= 2) to lo <= (u, v) <= hi."""
+    for ax in (0, 1):
+        if len(poly_px) == 0:
+            break
+        poly_px = clip_polygon(poly_px, poly_px[:, ax] - lo[ax])
+        if len(poly_px):
+            poly_px = clip_polygon(poly_px, hi[ax] - poly_px[:, ax])
+    return poly_px
+
+
+# ---- the rasteriser -----------------------------------------------------------------------
+def world_to_camera(scene: Scene, spec: CameraSpec) -> np.ndarray:
+    """(4, 4) world -> camera optical frame for this scene's ego pose."""
+    return spec.extrinsics() @ np.linalg.inv(scene.ego_to_world())
+
+
+def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray, W: int,
+                    H: int, far_m: float) -> np.ndarray:
+    """(G,) bool: bounding spheres (G, 4) touching the view frustum (near .. far_m)."""
+    c = sphere[:, :3] @ R.T + t
+    r = sphere[:, 3]
+    tx, ty = (W / 2 + 2) / K[0, 0], (H / 2 + 2) / K[1, 1]
+    nx, ny = 1.0 / math.hypot(1.0, tx), 1.0 / math.hypot(1.0, ty)
+    out = (c[:, 2] + r > NEAR_M) & (c[:, 2] - r < far_m)
+    out &= (np.abs(c[:, 0]) - tx * c[:, 2]) * nx < r
+    out &= (np.abs(c[:, 1]) - ty * c[:, 2]) * ny < r
+    return out
+
+
+def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray, K: np.ndarray,
+                   W: int, H: int, far_m: float, min_area_px: float, gvis: np.ndarray,
+                   detail_m: float):
+    """Visible faces of `fs` in the camera: (face index (n,), list of pixel polygons (k, 2)
+    int32 fixed point (SHIFT bits) or None, optical depth (n,) of each)."""
+    idx = np.flatnonzero(gvis[fs.group])
+    front = np.einsum("ij,ij->i", cam_w[None] - fs.center[idx], fs.normal[idx]) > 0
+    idx = idx[front]
+    if len(idx) == 0:
+        return idx, [], np.zeros(0)
+    k = fs.verts.shape[1]
+    v = (fs.verts[idx].reshape(-1, 3) @ R.T + t).reshape(-1, k, 3)  # (n, k, 3)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    tx = (W / 2 + 2) / K[0, 0]
+    ty = (H / 2 + 2) / K[1, 1]
+    # out-codes: a face is culled when all its vertices are out on the same side
+    code = ((z < NEAR_M) * np.uint8(1) | (z > far_m) * np.uint8(2) | (x > z * tx) * np.uint8(4)
+            | (-x > z * tx) * np.uint8(8) | (y > z * ty) * np.uint8(16)
+            | (-y > z * ty) * np.uint8(32))
+    keep = np.bitwise_and.reduce(code, axis=1) == 0
+    near = (np.bitwise_or.reduce(code, axis=1) & 1) != 0
+    idx, v, z, near = idx[keep], v[keep], z[keep], near[keep]
+    if len(idx) == 0:
+        return idx, [], np.zeros(0)
+    zc = np.maximum(z, NEAR_M)
+    u = v[..., 0] * (K[0, 0] / zc) + K[0, 2]
+    w = v[..., 1] * (K[1, 1] / zc) + K[1, 2]
+    depth = z.mean(1)
+    bad = near | (np.abs(u - W / 2).max(1) > GUARD) | (np.abs(w - H / 2).max(1) > GUARD)
+    # drop faces smaller than min_area_px (lamps: a tenth of it) unless they need clipping
+    area = 0.5 * np.abs((u * np.roll(w, -1, 1) - np.roll(u, -1, 1) * w).sum(1))
+    ok = bad | (area >= np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px))
+    ok &= ~fs.detail[idx] | (depth < detail_m)
+    if not ok.all():
+        idx, v, u, w, depth, bad = idx[ok], v[ok], u[ok], w[ok], depth[ok], bad[ok]
+    fix = float(1 << SHIFT)
+    pts = np.empty((len(idx), k, 2), np.int32)
+    pts[..., 0] = u * fix + 0.5
+    pts[..., 1] = w * fix + 0.5
+    if k > 4:  # quads padded to k vertices: pass their 4 real ones
+        polys: list = [a if n == 4 else b for a, b, n in zip(list(pts[:, :4]), list(pts),
+                                                              fs.nverts[idx].tolist(), strict=True)]
+    else:
+        polys = list(pts)
+    lo = np.array([W / 2 - GUARD, H / 2 - GUARD])
+    hi = np.array([W / 2 + GUARD, H / 2 + GUARD])
+    for i in np.flatnonzero(bad).tolist():
+        p = clip_near(v[i])
+        if len(p) < 3:
+            polys[i] = None
+            continue
+        depth[i] = p[:, 2].mean()
+        q = np.stack([K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]],
+                     -1)
+        q = clip_rect(q, lo, hi)
+        polys[i] = (q * fix + 0.5).astype(np.int32) if len(q) >= 3 else None
+    return idx, polys, depth
+
+
+BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
+
+
+def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """Far-to-near sort keys (G,) m for groups seen from `cam_xy` (2,).
+
+    Every group's key is the ground distance to its footprint. That orders boxes of similar
+    size well but fails for a small object in front of a long facade seen obliquely (the
+    facade's nearest point is nearer than the object). So for each visible small group, the
+    ray from the camera to its centre is tested against every visible big footprint: a big
+    group the ray crosses before the centre must be drawn after it (key above the big one's),
+    one the ray meets beyond the centre before it (key below)."""
+    key = groups.distance(cam_xy)
+    half = groups.half[visible]
+    big = half.max(1) > BIG_M
+    B, Sg = visible[big], visible[~big]
+    if len(B) == 0 or len(Sg) == 0:
+        return key
+    d = groups.xy[Sg] - cam_xy  # (S, 2) rays, t = 1 at the centres
+    c, s = np.cos(groups.yaw[B]), np.sin(groups.yaw[B])
+    o = cam_xy - groups.xy[B]  # (B, 2)
+    t_lo, t_hi = [], []
+    for oa, da, h in ((o[:, 0] * c + o[:, 1] * s, d[:, :1] * c + d[:, 1:] * s, groups.half[B, 0]),
+                      (-o[:, 0] * s + o[:, 1] * c, -d[:, :1] * s + d[:, 1:] * c,
+                       groups.half[B, 1])):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (-h - oa) / da, (h - oa) / da
+        inside = np.abs(oa) <= h
+        par = da == 0
+        t_lo.append(np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)))
+        t_hi.append(np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)))
+    tmin, tmax = np.maximum(*t_lo), np.minimum(*t_hi)
+    hit = tmax >= np.maximum(tmin, 0.0)
+    kb = key[B][None, :]
+    lower = np.where(hit & (tmax <= 1.0), kb + 0.01, -np.inf).max(1)  # big one in front
+    upper = np.where(hit & (tmin >= 1.0), kb - 0.01, np.inf).min(1)  # big one behind
+    key[Sg] = np.maximum(np.minimum(key[Sg], upper), lower)
+    return key
+
+
+def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, depth: bool = True,
+                  semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
+                  min_area_px: float = 1.5, detail_m: float = 35.0) -> CameraImage:
+    """Render one camera. Returns a `CameraImage` (rgb always; depth / semantic if asked).
+
+    look: lighting and weather (default: clear noon); far_m: faces wholly beyond this optical
+    depth are dropped and the ground hazes into the horizon colour towards it;
+    min_area_px: faces projecting smaller than this are skipped (lamps: a tenth of it);
+    detail_m: detail faces (chassis, vehicle lamps, tree tops) farther than this are skipped
+    (not at night); antialias: anti-aliased face edges (slower).
+    """
+    look = look or DEFAULT_LOOK
+    W, H = spec.width, spec.height
+    sc = _spec_const(spec, far_m)
+    K = sc.K
+    w2c = world_to_camera(scene, spec)
+    R, t = w2c[:3, :3], w2c[:3, 3]
+    cam_w = -R.T @ t
+    fog = math.isfinite(look.fog_distance_m)
+    want_depth = depth or fog
+
+    # ---- sky and ground
+    sky = _sky(spec, look, sc.row_ground)
+    rgb = np.empty((H, W, 3), np.uint8)
+    rgb[: sc.row_ground] = sky[: sc.row_ground]
+    tex = scene.static.texture
+    s = tex.px_per_m
+    g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
+    border = tuple(int(c) for c in tex.rgb[1][0, 0])
+    sem = None
+    if semantic:
+        sem = np.empty((H, W), np.uint8)
+        sem[: sc.row_ground] = SemanticClass.SKY
+    for level, r0, r1 in ((1, sc.row_ground, sc.row_mip), (0, sc.row_mip, H)):
+        if r1 <= r0:
+            continue
+        sl = s / (4.0 if level else 1.0)
+        to_tex = np.array([[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]])
+        shift = np.array([[1.0, 0, 0], [0, 1.0, r0], [0, 0, 1]])
+        M = to_tex @ g_img @ shift
+        cv2.warpPerspective(tex.rgb[level], M, (W, r1 - r0), dst=rgb[r0:r1],
+                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+        if sem is not None:
+            m0 = np.array([[s, 0, -tex.origin[0] * s], [0, s, -tex.origin[1] * s], [0, 0, 1]])
+            cv2.warpPerspective(tex.semantic, m0 @ g_img @ shift, (W, r1 - r0), dst=sem[r0:r1],
+                                flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=SemanticClass.TERRAIN)
+    g = rgb[sc.row_ground:]
+    gain = look.ambient * (1.0 - look.road_darkening)
+    if look.night:  # the ego's headlight beams on the ground
+        lit = g.astype(np.float32)
+        lit *= gain + (1.0 - gain) * 0.85 * _beam(spec, sc)
+        np.minimum(lit, 255.0, out=lit)
+        g[:] = lit.astype(np.uint8)
+    elif gain != 1.0:
+        cv2.convertScaleAbs(g, dst=g, alpha=gain)
+    h0, h1 = sc.haze_rows
+    if h1 > h0:
+        band = rgb[h0:h1].astype(np.float32)
+        band += sc.haze_alpha * (np.asarray(look.sky_bottom, np.float32) - band)
+        rgb[h0:h1] = band.astype(np.uint8)
+    if sc.row_all_ground > sc.row_ground:  # rows holding both sky and ground
+        r0, r1 = sc.row_ground, sc.row_all_ground
+        skyp = ~sc.ground_mask[r0:r1]
+        np.copyto(rgb[r0:r1], sky[r0:r1], where=skyp[..., None])
+        if sem is not None:
+            sem[r0:r1][skyp] = SemanticClass.SKY
+    dep = sc.ground_depth.copy() if want_depth else None
+
+    # ---- faces
+    fs = scene.faces
+    gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
+    detail_m = math.inf if look.night else detail_m
+    idx, polys, dvals = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis,
+                                       detail_m)
+    if len(idx):
+        fg = fs.group[idx]
+        gkey = painter_keys(scene.groups, cam_w[:2], np.unique(fg))
+        order = np.lexsort((fs.rank[idx], -gkey[fg])).tolist()
+        cols = fs.rgb[idx]
+        if look.ambient != 1.0:
+            cols = cols * np.where(fs.emissive[idx], 1.0, look.ambient)[:, None]
+        cols = cols.astype(np.int64).tolist()
+        line = cv2.LINE_AA if antialias else cv2.LINE_8
+        fill = cv2.fillConvexPoly
+        if dep is None and sem is None:
+            for i in order:
+                q = polys[i]
+                if q is not None:
+                    fill(rgb, q, cols[i], line, SHIFT)
+        else:
+            dl = dvals.tolist()
+            cl = fs.cls[idx].tolist()
+            for i in order:
+                q = polys[i]
+                if q is None:
+                    continue
+                fill(rgb, q, cols[i], line, SHIFT)
+                if dep is not None:
+                    fill(dep, q, dl[i], cv2.LINE_8, SHIFT)
+                if sem is not None:
+                    fill(sem, q, cl[i], cv2.LINE_8, SHIFT)
+    if fog:
+        f = np.exp(-dep / look.fog_distance_m)[..., None]
+        rgb = (rgb * f + np.asarray(look.fog_rgb, np.float32) * (1 - f)).astype(np.uint8)
+    return CameraImage(rgb, dep if depth else None, sem)
+
+
+def render_rig(scene: Scene, specs, look: Look | None = None, **kw) -> dict[str, CameraImage]:
+    """Render several cameras: {spec.id: CameraImage}."""
+    return {s.id: render_camera(scene, s, look, **kw) for s in specs}
