@@ -188,6 +188,7 @@ def weather_from_name(name: str) -> Weather:
 FOG_EXTINCTION_PER_M = 0.04  # at fog_density 100
 RAIN_EXTINCTION_PER_M = 0.008  # at precipitation 100
 RAIN_STREAKS_PER_MPX = 1500.0  # at precipitation 100, per million pixels
+SKY_DISTANCE_M = 1000.0  # how far fog takes the sky (and anything farther) to be
 
 BGR = tuple[float, float, float]
 
@@ -298,7 +299,7 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
     sky; None: no fog). In order:
     - light: ambient x tint per channel, via a lookup table (night darkening is its low ambient);
     - fog: pixel = lerp(pixel, fog colour, fog_strength (1 - exp(-x / fog_distance_m))),
-      x = clip(depth - fog_start_m, 0, 3 fog_distance_m) (the sky counts as 3 lengths in);
+      x = max(min(depth, SKY_DISTANCE_M) - fog_start_m, 0) (the sky counts as 1 km away);
     - rain: thin light streaks drawn in one cv2.polylines batch at positions drawn from `rng`
       (deterministic for a seeded generator), added at 35 %.
     """
@@ -312,9 +313,9 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
     if depth is not None and math.isfinite(lk.fog_distance_m) and lk.fog_strength > 0:
         if depth.shape != (h, w):
             raise ValueError(f"apply_look: depth shape {depth.shape} != image {(h, w)}")
-        # Beyond 3 e-folding lengths (the sky: inf) a pixel counts as 3 lengths into the fog.
+        # Depths beyond SKY_DISTANCE_M (the sky: inf) count as that far.
         x = np.subtract(depth, np.float32(lk.fog_start_m), dtype=np.float32)
-        np.clip(x, 0.0, np.float32(3.0 * lk.fog_distance_m), out=x)
+        np.clip(x, 0.0, np.float32(max(SKY_DISTANCE_M - lk.fog_start_m, 0.0)), out=x)
         x *= np.float32(-1.0 / lk.fog_distance_m)
         fog_w = cv2.exp(x)
         fog_w *= np.float32(-lk.fog_strength)
