@@ -246,6 +246,8 @@ def look(weather: Weather) -> Look:
     - fog extinction k = 0.04 f + 0.008 p per m; fog_distance_m = 1 / k (inf if k = 0),
       visibility 3 / k; fog_strength = min(0.3 + 1.5 f + 0.3 p, 1): a light haze at most
       in clear weather, full fog when dense.
+    - fog colour: halfway between the sky's bottom colour and grey 200, times
+      (0.1 + 0.9 ambient), so night fog is dark.
     - rain: 1500 p streaks per Mpx, length (0.03 + 0.05 p) x height, slant 30 x wind deg.
     - road_darkening = 0.35 max(wetness, deposits, 0.6 p); road_specular = min(0.7 deposits +
       0.3 wetness + 0.2 p, 1).
@@ -276,7 +278,7 @@ def look(weather: Weather) -> Look:
     k = FOG_EXTINCTION_PER_M * f + RAIN_EXTINCTION_PER_M * p
     fog_d = 1.0 / k if k > 0 else _INF
     fog_col = _mix(bot, (200.0, 200.0, 200.0), 0.5)
-    fog_col = tuple(min(v * (0.35 + 0.65 * ambient), 255.0) for v in fog_col)
+    fog_col = tuple(min(v * (0.1 + 0.9 * ambient), 255.0) for v in fog_col)
     wet = max(w.wetness, w.precipitation_deposits, 60.0 * p) / 100
     return Look(
         ambient=float(ambient), sun_tint_bgr=tint, sky_top_bgr=top,  # type: ignore[arg-type]
