@@ -12,16 +12,16 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import time  # noqa: E402
+import argparse
+import json
+import time
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from expert.policy import Expert  # noqa: E402
-from sim.config import DT, WorldConfig  # noqa: E402
-from sim.route import random_route  # noqa: E402
-from sim.world import World  # noqa: E402
+from expert.policy import Expert
+from sim.config import DT, WorldConfig
+from sim.route import random_route
+from sim.world import World
 
 
 def main() -> None:
