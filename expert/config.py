@@ -77,8 +77,12 @@ class ExpertConfig:
     wpt_gain_s: float = 0.5
     wpt_offset_m: float = 2.0
     target_point_m: float = 30.0  # ours: the target point lies this far along the route
-    # sharp turns
+    # sharp turns: capped inside the junction (paper) and, ours, already on the approach so that
+    # the ego enters at the capped speed; the command is that of the next junction this close
     cautious_turn_kmh: float = 30.0
+    cautious_decel_mps2: float = 2.0
+    cautious_margin_m: float = 3.0
+    command_lookahead_m: float = 50.0
     # stop signs: a stop counts below this speed (the leaderboard's threshold)
     full_stop_mps: float = 0.1
     # PID controllers; their steer output is in CARLA units (1 = CARLA's ~70 degree wheel lock),

@@ -58,7 +58,10 @@ class CoT:
     """One step's reasoning. Ego frame: x forward, y right (m).
 
     Classification: light_hazard, light_state (of the relevant light), stop_sign_hazard,
-    collision_hazard, collision_actor, junction (ego inside one), command (RoadOption),
+    collision_hazard, collision_actor, junction (ego inside one), command (RoadOption: the
+    command of the next junction on the route within `command_lookahead_m`, else the current
+    one), junction_distance_m (from the ego's front to the next junction entry; 0 inside one,
+    inf when none is near),
     ahead_exists, ahead_decision, final_decision, path_class.
     Numbers: speeds in km/h, distances m, ahead_ttc_s s (inf when not closing in),
     waypoints (10, 2) and target_point (2,) in the ego frame.
@@ -73,6 +76,7 @@ class CoT:
     collision_actor: CollisionActor
     collision_actor_id: int
     junction: bool
+    junction_distance_m: float
     command: RoadOption
     ahead_exists: bool
     ahead_decision: AheadDecision
@@ -119,12 +123,20 @@ def ahead_target_kmh(decision: AheadDecision, speed_limit_kmh: float, ahead_spee
     return 0.0
 
 
+def cautious_approach_m(ego_speed_kmh: float, cfg: ExpertConfig = DEFAULT) -> float:
+    """Distance (m) before a junction from which the ego must slow down at the comfortable
+    `cautious_decel_mps2` to enter it at the cautious-turn speed (plus `cautious_margin_m`)."""
+    v, vc = ego_speed_kmh / 3.6, cfg.cautious_turn_kmh / 3.6
+    return max(v * v - vc * vc, 0.0) / (2 * cfg.cautious_decel_mps2) + cfg.cautious_margin_m
+
+
 def decide(cot: CoT, cfg: ExpertConfig = DEFAULT) -> tuple[FinalDecision, float]:
     """(final decision, target speed km/h) from a CoT record.
 
     Any hazard (red light, stop sign, predicted collision) brakes. Otherwise the ahead decision
     (or the speed limit without an ahead vehicle) decides, capped at the cautious-turn speed
-    inside a junction when the command is a turn.
+    when the command is a turn and the ego is inside the junction, or so close to it that it
+    must start slowing now to be at that speed when it enters (`cautious_approach_m`).
     """
     if cot.light_hazard or cot.stop_sign_hazard or cot.collision_hazard:
         return FinalDecision.BRAKE, 0.0
@@ -133,6 +145,7 @@ def decide(cot: CoT, cfg: ExpertConfig = DEFAULT) -> tuple[FinalDecision, float]
     speed = ahead_target_kmh(AheadDecision(ahead), cot.speed_limit_kmh, cot.ahead_speed_kmh,
                              cot.ahead_distance_m, cfg)
     turning = cot.command in (RoadOption.LEFT, RoadOption.RIGHT)
-    if cot.junction and turning and speed > cfg.cautious_turn_kmh:
+    near = cot.junction or cot.junction_distance_m <= cautious_approach_m(cot.ego_speed_kmh, cfg)
+    if near and turning and speed > cfg.cautious_turn_kmh:
         return FinalDecision.CAUTIOUS_TURN, cfg.cautious_turn_kmh
     return final, speed

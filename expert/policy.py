@@ -55,6 +55,7 @@ class Expert:
 
     def reset(self, route: Route) -> None:
         self.view = RouteView(route)
+        self.in_junction = self.map.lanes.junction[route.lanes] >= 0  # per route point
         self.lon = PID(self.cfg.lon)
         self.lat = PID(self.cfg.lat)
         self.signals = SignalHazards(self.map, self.cfg)
@@ -96,13 +97,14 @@ class Expert:
             decision = AheadDecision.SPEED_LIMIT
             self.previous_ahead = None
         junction = world.ego_lane >= 0 and lt.junction[world.ego_lane] >= 0
-        command = RoadOption(int(self.view.route.options[self.view.i]))
+        junction_m, command = self._next_junction(half_len, bool(junction))
         d_wpt = first_waypoint_distance_m(kmh, cfg)
         plan = self._plan(e.xy, e.heading, d_wpt)
         cot = CoT(
             light_hazard=light_hazard, light_state=light_state, stop_sign_hazard=sign_hazard,
             collision_hazard=False, collision_actor=CollisionActor.NONE, collision_actor_id=-1,
-            junction=bool(junction), command=command, ahead_exists=ahead is not None,
+            junction=bool(junction), junction_distance_m=junction_m, command=command,
+            ahead_exists=ahead is not None,
             ahead_decision=decision, final_decision=FinalDecision.SPEED_LIMIT,  # set below
             path_class=plan[2], ego_speed_kmh=kmh, speed_limit_kmh=limit_kmh,
             target_speed_kmh=0.0,
@@ -127,6 +129,21 @@ class Expert:
         return control, cot
 
     # ---- parts ------------------------------------------------------------------------------
+    def _next_junction(self, half_len: float, inside: bool) -> tuple[float, RoadOption]:
+        """Distance from the ego's front to the next junction entry on the route (0 inside,
+        inf beyond the look-ahead) and the command there (else the current command)."""
+        v = self.view
+        sl = v.span(self.cfg.command_lookahead_m)
+        route = v.route
+        here = RoadOption(int(route.options[v.i]))
+        hits = np.flatnonzero(self.in_junction[sl])
+        if inside:
+            return 0.0, here
+        if len(hits) == 0:
+            return math.inf, here
+        j = sl.start + int(hits[0])
+        return max(float(v.s[j] - v.progress_m) - half_len, 0.0), RoadOption(int(route.options[j]))
+
     def _route_lanes(self, ahead_m: float) -> np.ndarray:
         lanes = self.view.route.lanes[self.view.span(ahead_m)]
         _, first = np.unique(lanes, return_index=True)

@@ -384,6 +384,9 @@ class Traffic:
             reach = (np.maximum(6.0, 1.6 * v) + half)[:, None]
             hit = (rel.real > 0) & (rel.real < reach) & (
                 np.abs(rel.imag) < self.half_w_margin[:, None] + ext["r_free"][None])
+            # a standing vehicle does not move off while anyone is right beside it: on a tight
+            # turn its body would swing into them
+            hit |= (v < 1.0)[:, None] & (np.abs(rel) < (half + 1.0)[:, None] + ext["r_free"][None])
             if hit.any():
                 gf = np.where(hit, rel.real - ext["r_free"][None], FAR).min(axis=1) - half
                 closer = gf < gap

@@ -27,7 +27,8 @@ def base_cot(**kw) -> CoT:
     """A CoT with no hazard, no ahead vehicle, outside junctions, following the lane."""
     c = CoT(light_hazard=False, light_state=LightState.NONE, stop_sign_hazard=False,
             collision_hazard=False, collision_actor=CollisionActor.NONE, collision_actor_id=-1,
-            junction=False, command=RoadOption.LANEFOLLOW, ahead_exists=False,
+            junction=False, junction_distance_m=math.inf, command=RoadOption.LANEFOLLOW,
+            ahead_exists=False,
             ahead_decision=AheadDecision.SPEED_LIMIT, final_decision=FinalDecision.SPEED_LIMIT,
             path_class=PathClass.STRAIGHT, ego_speed_kmh=40.0, speed_limit_kmh=LIMIT,
             target_speed_kmh=0.0, ahead_distance_m=math.inf, ahead_speed_kmh=0.0,
@@ -117,3 +118,16 @@ def test_no_cautious_turn_otherwise(junction: bool, command: RoadOption) -> None
 def test_cautious_turn_keeps_limit_below_30() -> None:
     assert decide(base_cot(junction=True, command=RoadOption.LEFT, speed_limit_kmh=20.0)) == (
         FinalDecision.SPEED_LIMIT, 20.0)
+
+
+def test_cautious_turn_starts_on_the_approach() -> None:
+    """Before a turn the cap starts where slowing comfortably reaches 30 km/h at the entry."""
+    from expert.cot import cautious_approach_m
+
+    near = cautious_approach_m(50.0) - 0.5
+    cot = base_cot(ego_speed_kmh=50.0, junction_distance_m=near, command=RoadOption.RIGHT)
+    assert decide(cot) == (FinalDecision.CAUTIOUS_TURN, 30.0)
+    far = base_cot(ego_speed_kmh=50.0, junction_distance_m=near + 5.0, command=RoadOption.RIGHT)
+    assert decide(far) == (FinalDecision.SPEED_LIMIT, LIMIT)
+    straight = base_cot(ego_speed_kmh=50.0, junction_distance_m=near, command=RoadOption.STRAIGHT)
+    assert decide(straight) == (FinalDecision.SPEED_LIMIT, LIMIT)
