@@ -11,7 +11,11 @@ Per camera:
    wide guard band, projects them and fills them far to near (painter's order by each object's
    footprint distance, then by part rank) with `cv2.fillConvexPoly`;
 3. depth (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids
-   come from the same pass; fog blends with depth.
+   come from the same pass;
+4. the weather (`sim.sensors.weather.Look`): the light is applied while drawing (ambient on
+   every non-emissive colour, the sky gradient, wet-road darkening and horizon reflection, the
+   ego's headlight beams at night, lamps always at full brightness), then `apply_look` runs
+   once as the post pass (tint, fog by depth, rain streaks).
 """
 
 from __future__ import annotations
@@ -25,36 +29,14 @@ import numpy as np
 from sim.sensors.camera import CameraSpec
 from sim.sensors.scene import FaceSet, Scene
 from sim.sensors.semantic import SemanticClass
+from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look
+from sim.sensors.weather import look as weather_look
 
 NEAR_M = 0.1
 SKY_DEPTH_M = 1000.0  # CARLA's depth camera far value
 MIP_DEPTH_M = 25.0  # ground rows farther than this sample the 1/4 resolution texture
 SHIFT = 4  # fixed-point bits for OpenCV drawing
 GUARD = 8000.0  # px: projected vertices beyond this band around the image get clipped in 2D
-
-
-@dataclass(frozen=True)
-class Look:
-    """How the scene is lit and what the air does (the weather module produces one).
-
-    ambient: 0..1 multiplies every non-emissive colour (1 = noon daylight);
-    sky_top / sky_bottom: RGB of the sky gradient at the top of the image / at the horizon;
-    fog_distance_m: e-folding distance of fog (inf: none), fog_rgb its colour;
-    road_darkening: 0..1 darkens the ground (wet roads);
-    night: lamps (traffic lights, head / tail lights) stay lit at full brightness while the
-    rest follows `ambient` (emissive faces ignore ambient at any time).
-    """
-
-    ambient: float = 1.0
-    sky_top: tuple[int, int, int] = (95, 145, 215)
-    sky_bottom: tuple[int, int, int] = (200, 220, 240)
-    fog_distance_m: float = math.inf
-    fog_rgb: tuple[int, int, int] = (190, 195, 200)
-    road_darkening: float = 0.0
-    night: bool = False
-
-
-DEFAULT_LOOK = Look()
 
 
 @dataclass(frozen=True)
@@ -147,13 +129,29 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
     return _remember(_BEAM_CACHE, spec, hit)
 
 
+_SHEEN_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
+ROAD_CLASSES = (SemanticClass.ROAD, SemanticClass.ROADLINE)
+
+
+def _sheen(spec: CameraSpec, sc: _SpecConst, far_m: float) -> np.ndarray:
+    """Wet-road reflection weight 0..1 on the ground rows (rows row_ground.., W, 1) float32: a
+    Fresnel-like rise with ground distance, 0 at 4 m, 1 from far_m / 2 on."""
+    hit = _SHEEN_CACHE.get((spec, far_m))
+    if hit is None:
+        d = sc.ground_depth[sc.row_ground:]
+        a = np.clip((d - 4.0) / (0.5 * far_m - 4.0), 0.0, 1.0) * sc.ground_mask[sc.row_ground:]
+        hit = _remember(_SHEEN_CACHE, (spec, far_m), np.sqrt(a).astype(np.float32)[..., None])
+    return hit
+
+
 def _sky(spec: CameraSpec, look: Look, row_horizon: int) -> np.ndarray:
-    key = (spec.width, spec.height, tuple(map(int, look.sky_top)),
-           tuple(map(int, look.sky_bottom)), row_horizon)
+    key = (spec.width, spec.height, tuple(map(int, look.sky_top_rgb)),
+           tuple(map(int, look.sky_bottom_rgb)), row_horizon)
     hit = _SKY_CACHE.get(key)
     if hit is None:
         t = np.clip(np.arange(spec.height) / max(row_horizon, 1), 0.0, 1.0)[:, None]
-        col = (1 - t) * np.asarray(look.sky_top, float) + t * np.asarray(look.sky_bottom, float)
+        col = (1 - t) * np.asarray(look.sky_top_rgb, float) + t * np.asarray(look.sky_bottom_rgb,
+                                                                     float)
         hit = np.ascontiguousarray(np.broadcast_to(col[:, None, :].astype(np.uint8),
                                                    (spec.height, spec.width, 3)))
         _remember(_SKY_CACHE, key, hit)
@@ -310,16 +308,18 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
     return key
 
 
-def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, depth: bool = True,
+def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
+                  rng: np.random.Generator | None = None, depth: bool = True,
                   semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
                   min_area_px: float = 1.5, detail_m: float = 35.0) -> CameraImage:
     """Render one camera. Returns a `CameraImage` (rgb always; depth / semantic if asked).
 
-    look: lighting and weather (default: clear noon); far_m: faces wholly beyond this optical
-    depth are dropped and the ground hazes into the horizon colour towards it;
-    min_area_px: faces projecting smaller than this are skipped (lamps: a tenth of it);
-    detail_m: detail faces (chassis, vehicle lamps, tree tops) farther than this are skipped
-    (not at night); antialias: anti-aliased face edges (slower).
+    look: the weather's `Look` (default: `DEFAULT_LOOK`, clear noon), applied in full: the light
+    while drawing, then `apply_look` (tint, fog, rain streaks drawn from `rng`) once;
+    far_m: faces wholly beyond this optical depth are dropped and the ground hazes into the
+    horizon colour towards it; min_area_px: faces projecting smaller than this are skipped
+    (lamps: a tenth of it); detail_m: detail faces (chassis, vehicle lamps, tree tops) farther
+    than this are skipped (not at night); antialias: anti-aliased face edges (slower).
     """
     look = look or DEFAULT_LOOK
     W, H = spec.width, spec.height
@@ -328,8 +328,9 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
     w2c = world_to_camera(scene, spec)
     R, t = w2c[:3, :3], w2c[:3, 3]
     cam_w = -R.T @ t
-    fog = math.isfinite(look.fog_distance_m)
+    fog = math.isfinite(look.fog_distance_m) and look.fog_strength > 0
     want_depth = depth or fog
+    sheen = look.road_specular > 0
 
     # ---- sky and ground
     sky = _sky(spec, look, sc.row_ground)
@@ -340,7 +341,7 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
     g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
     border = tuple(int(c) for c in tex.rgb[1][0, 0])
     sem = None
-    if semantic:
+    if semantic or sheen:  # the wet-road sheen needs the ground's classes
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
     for level, r0, r1 in ((1, sc.row_ground, sc.row_mip), (0, sc.row_mip, H)):
@@ -367,10 +368,16 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
         g[:] = lit.astype(np.uint8)
     elif gain != 1.0:
         cv2.convertScaleAbs(g, dst=g, alpha=gain)
+    if sheen:  # the wet road mirrors the horizon sky, more at grazing angles
+        a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
+        a *= np.isin(sem[sc.row_ground:], ROAD_CLASSES)[..., None]
+        lit = g.astype(np.float32)
+        lit += a * (np.asarray(look.sky_bottom_rgb, np.float32) - lit)
+        g[:] = lit.astype(np.uint8)
     h0, h1 = sc.haze_rows
     if h1 > h0:
         band = rgb[h0:h1].astype(np.float32)
-        band += sc.haze_alpha * (np.asarray(look.sky_bottom, np.float32) - band)
+        band += sc.haze_alpha * (np.asarray(look.sky_bottom_rgb, np.float32) - band)
         rgb[h0:h1] = band.astype(np.uint8)
     if sc.row_all_ground > sc.row_ground:  # rows holding both sky and ground
         r0, r1 = sc.row_ground, sc.row_all_ground
@@ -413,12 +420,16 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *, d
                     fill(dep, q, dl[i], cv2.LINE_8, SHIFT)
                 if sem is not None:
                     fill(sem, q, cl[i], cv2.LINE_8, SHIFT)
-    if fog:
-        f = np.exp(-dep / look.fog_distance_m)[..., None]
-        rgb = (rgb * f + np.asarray(look.fog_rgb, np.float32) * (1 - f)).astype(np.uint8)
-    return CameraImage(rgb, dep if depth else None, sem)
+    rgb = apply_look(rgb, dep if fog else None, look, rng)
+    return CameraImage(rgb, dep if depth else None, sem if semantic else None)
 
 
-def render_rig(scene: Scene, specs, look: Look | None = None, **kw) -> dict[str, CameraImage]:
-    """Render several cameras: {spec.id: CameraImage}."""
-    return {s.id: render_camera(scene, s, look, **kw) for s in specs}
+def render_rig(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec],
+               weather: Weather | None = None, rng: np.random.Generator | None = None,
+               **kw) -> dict[str, CameraImage]:
+    """Render several cameras under one weather (default ClearNoon): {spec.id: CameraImage}.
+    Rain streaks are drawn from `rng` camera after camera (default: seed 0); `kw` go to
+    `render_camera`."""
+    lk = DEFAULT_LOOK if weather is None else weather_look(weather)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    return {s.id: render_camera(scene, s, lk, rng=rng, **kw) for s in specs}

@@ -3,10 +3,10 @@
 `Weather` carries carla.WeatherParameters' fields with CARLA's names and ranges; `PRESETS` holds
 the CARLA preset names with values close to CARLA 0.9.15's (WeatherParameters.cpp). Route files
 give weather keyframes at route percentages (`Weather.from_xml_attrs`, `keyframes_from_xml`,
-`weather_at`). `look(weather)` turns a weather into rendering parameters (`Look`); `apply_look`
-applies the global ones (light, tint, fog, rain streaks) to an image already rendered; the
-per-surface ones (road darkening and specular, lit lamps and headlights at night) are for the
-rasteriser to use.
+`weather_at`). `look(weather)` turns a weather into the one set of rendering parameters (`Look`,
+RGB colours): the rasteriser uses the light (ambient, sky colours, road darkening and specular,
+lit lamps and headlights at night); `apply_look` is the post pass that applies tint, fog and
+rain streaks, once, to an image already rendered (`sim.sensors.raster.render_camera` calls it).
 """
 
 from __future__ import annotations
@@ -190,28 +190,33 @@ RAIN_EXTINCTION_PER_M = 0.008  # at precipitation 100
 RAIN_STREAKS_PER_MPX = 1500.0  # at precipitation 100, per million pixels
 SKY_DISTANCE_M = 1000.0  # how far fog takes the sky (and anything farther) to be
 
-BGR = tuple[float, float, float]
+RGB = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
 class Look:
-    """Rendering parameters of a weather (BGR colours 0..255, multipliers around 1).
+    """How a weather looks: the one set of rendering parameters (RGB colours 0..255, like the
+    camera images; multipliers around 1). `look(weather)` makes one.
 
-    ambient: light factor 0..1 (1 a clear noon). sun_tint_bgr: per-channel multipliers (warm at
-    sunset, blue at night). sky_top_bgr / sky_bottom_bgr: sky gradient. fog_color_bgr;
-    fog_distance_m: e-folding distance of fog transmittance (inf: no fog), fog_start_m: fog
-    begins there, fog_strength: the most a far pixel is fogged (0..1), visibility_m: 3 x
-    fog_distance_m (5 % contrast left). rain: streak density 0..1, streaks per million pixels,
-    streak length as a fraction of the image height, slant in deg from vertical (wind).
-    road_darkening (0..1, multiply road colour by 1 - it), road_specular (0..1 shine).
-    night: lamps and headlights on. time_of_day: "day" | "sunset" | "night".
+    Used by the rasteriser (sim.sensors.raster): ambient (light factor 0..1, 1 a clear noon;
+    multiplies every non-emissive colour), sky_top_rgb / sky_bottom_rgb (the sky gradient at the
+    image top / the horizon), road_darkening (0..1: the ground colour times 1 - it),
+    road_specular (0..1: how much the road mirrors the horizon sky, more at grazing angles),
+    night (lamps, traffic lights and headlights lit; ground lit by the ego's headlight beams).
+    Used by `apply_look` (the post pass): sun_tint_rgb (per-channel multipliers: warm at
+    sunset, blue at night); fog_rgb, fog_distance_m (e-folding distance of fog transmittance,
+    m; inf: no fog), fog_start_m (fog begins there, m), fog_strength (the most a far pixel is
+    fogged, 0..1); rain_density (0..1), rain_streaks_per_mpx (streaks per million pixels),
+    rain_length_frac (streak length, fraction of the image height), rain_angle_deg (slant from
+    vertical, deg: wind). Context: visibility_m (3 x fog_distance_m, 5 % contrast left, m),
+    time_of_day ("day" | "sunset" | "night").
     """
 
     ambient: float
-    sun_tint_bgr: BGR
-    sky_top_bgr: BGR
-    sky_bottom_bgr: BGR
-    fog_color_bgr: BGR
+    sun_tint_rgb: RGB
+    sky_top_rgb: RGB
+    sky_bottom_rgb: RGB
+    fog_rgb: RGB
     fog_distance_m: float
     fog_start_m: float
     fog_strength: float
@@ -226,7 +231,7 @@ class Look:
     time_of_day: str
 
 
-def _mix(a: BGR, b: BGR, t: float) -> BGR:
+def _mix(a: RGB, b: RGB, t: float) -> RGB:
     return tuple(float((1 - t) * x + t * y) for x, y in zip(a, b, strict=True))  # type: ignore
 
 
@@ -242,7 +247,7 @@ def look(weather: Weather) -> Look:
     - sun = smoothstep((alt + 5) / 25); ambient = 0.18 + 0.82 sun (1 - 0.45 c)(1 - 0.2 p),
       so night sits at 0.18 and a clear noon near 1.
     - warmth = smoothstep((25 - alt) / 20) when alt > -4 (dimmed by clouds): the tint goes
-      from white to (0.72, 0.88, 1.15) BGR; at night (alt < 0) towards moonlight (1.1, 0.97, 0.85).
+      from white to (1.15, 0.88, 0.72) RGB; at night (alt < 0) towards moonlight (0.85, 0.97, 1.1).
     - fog extinction k = 0.04 f + 0.008 p per m; fog_distance_m = 1 / k (inf if k = 0),
       visibility 3 / k; fog_strength = min(0.3 + 1.5 f + 0.3 p, 1): a light haze at most
       in clear weather, full fog when dense.
@@ -258,14 +263,14 @@ def look(weather: Weather) -> Look:
     sun = _smooth((alt + 5.0) / 25.0)
     ambient = 0.18 + 0.82 * sun * (1 - 0.45 * c) * (1 - 0.2 * p)
     warmth = _smooth((25.0 - alt) / 20.0) * (1 - 0.6 * c) if alt > -4 else 0.0
-    tint = _mix((1.0, 1.0, 1.0), (0.72, 0.88, 1.15), warmth)
+    tint = _mix((1.0, 1.0, 1.0), (1.15, 0.88, 0.72), warmth)
     moon = _smooth(-alt / 6.0)
-    tint = _mix(tint, (1.1, 0.97, 0.85), moon)
+    tint = _mix(tint, (0.85, 0.97, 1.1), moon)
 
-    clear_top, clear_bot = (225.0, 165.0, 95.0), (245.0, 215.0, 185.0)
-    grey_top, grey_bot = (175.0, 172.0, 168.0), (205.0, 202.0, 198.0)
-    dusk_top, dusk_bot = (160.0, 110.0, 85.0), (95.0, 155.0, 245.0)
-    night_top, night_bot = (35.0, 18.0, 8.0), (60.0, 40.0, 28.0)
+    clear_top, clear_bot = (95.0, 165.0, 225.0), (185.0, 215.0, 245.0)
+    grey_top, grey_bot = (168.0, 172.0, 175.0), (198.0, 202.0, 205.0)
+    dusk_top, dusk_bot = (85.0, 110.0, 160.0), (245.0, 155.0, 95.0)
+    night_top, night_bot = (8.0, 18.0, 35.0), (28.0, 40.0, 60.0)
     top = _mix(_mix(clear_top, dusk_top, warmth), grey_top, c * 0.85)
     bot = _mix(_mix(clear_bot, dusk_bot, warmth), grey_bot, c * 0.85)
     top = _mix(top, night_top, moon)
@@ -281,8 +286,8 @@ def look(weather: Weather) -> Look:
     fog_col = tuple(min(v * (0.1 + 0.9 * ambient), 255.0) for v in fog_col)
     wet = max(w.wetness, w.precipitation_deposits, 60.0 * p) / 100
     return Look(
-        ambient=float(ambient), sun_tint_bgr=tint, sky_top_bgr=top,  # type: ignore[arg-type]
-        sky_bottom_bgr=bot, fog_color_bgr=fog_col,  # type: ignore[arg-type]
+        ambient=float(ambient), sun_tint_rgb=tint, sky_top_rgb=top,  # type: ignore[arg-type]
+        sky_bottom_rgb=bot, fog_rgb=fog_col,  # type: ignore[arg-type]
         fog_distance_m=fog_d, fog_start_m=float(w.fog_distance),
         fog_strength=min(0.3 + 1.5 * f + 0.3 * p, 1.0), visibility_m=3.0 * fog_d,
         rain_density=p, rain_streaks_per_mpx=RAIN_STREAKS_PER_MPX * p,
@@ -295,22 +300,26 @@ def look(weather: Weather) -> Look:
 
 def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
                rng: np.random.Generator | None = None) -> np.ndarray:
-    """Apply `lk`'s global effects to a rendered image; returns a new (H, W, 3) uint8 image.
+    """The post pass of `lk` on a rendered image (the rasteriser already applied the light:
+    ambient, sky, road, lamps); returns the (H, W, 3) uint8 RGB result (`rgb` itself when
+    nothing applies, a new array otherwise).
 
-    rgb (H, W, 3) uint8 (BGR, as OpenCV); depth (H, W) float m along the view (inf for the
-    sky; None: no fog). In order:
-    - light: ambient x tint per channel, via a lookup table (night darkening is its low ambient);
+    rgb (H, W, 3) uint8 RGB; depth (H, W) float m along the view (the sky SKY_DISTANCE_M or
+    more; None: no fog). In order, each once:
+    - tint: sun_tint_rgb per channel, via a lookup table (skipped when white);
     - fog: pixel = lerp(pixel, fog colour, fog_strength (1 - exp(-x / fog_distance_m))),
       x = max(min(depth, SKY_DISTANCE_M) - fog_start_m, 0) (the sky counts as 1 km away);
     - rain: thin light streaks drawn in one cv2.polylines batch at positions drawn from `rng`
-      (deterministic for a seeded generator), added at 35 %.
+      (deterministic for a seeded generator; default seed 0), added at 35 %.
     """
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"apply_look: rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
     h, w = rgb.shape[:2]
-    mult = np.asarray(lk.sun_tint_bgr, np.float32) * np.float32(lk.ambient)
-    lut = np.clip(np.arange(256, dtype=np.float32)[:, None] * mult[None], 0, 255)
-    out = cv2.LUT(rgb, lut.astype(np.uint8).reshape(1, 256, 3))
+    out = rgb
+    if any(abs(m - 1.0) > 1e-3 for m in lk.sun_tint_rgb):
+        mult = np.asarray(lk.sun_tint_rgb, np.float32)
+        lut = np.clip(np.arange(256, dtype=np.float32)[:, None] * mult[None], 0, 255)
+        out = cv2.LUT(rgb, lut.astype(np.uint8).reshape(1, 256, 3))
 
     if depth is not None and math.isfinite(lk.fog_distance_m) and lk.fog_strength > 0:
         if depth.shape != (h, w):
@@ -324,7 +333,7 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
         fog_w += np.float32(lk.fog_strength)  # strength * (1 - exp(-x))
         if float(fog_w.max()) > 0.5 / 255:
             fog_img = np.empty_like(out)
-            fog_img[:] = np.asarray(lk.fog_color_bgr, np.float32).round().astype(np.uint8)
+            fog_img[:] = np.asarray(lk.fog_rgb, np.float32).round().astype(np.uint8)
             out = cv2.blendLinear(out, fog_img, 1 - fog_w, fog_w)
 
     n = round(lk.rain_streaks_per_mpx * h * w / 1e6)
@@ -339,9 +348,12 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
         segs = np.stack([np.stack([x0, y0], 1), np.stack([x1, y1], 1)], 1).round()
         mask = np.zeros((h, w), np.uint8)
         cv2.polylines(mask, list(segs.astype(np.int32)), False, 255, 1, cv2.LINE_8)
-        streak = cv2.cvtColor(mask, cv2.COLOR_GRAY2BGR)
+        streak = cv2.cvtColor(mask, cv2.COLOR_GRAY2RGB)
         out = cv2.scaleAdd(streak, 0.35, out)
     return out
+
+
+DEFAULT_LOOK: Look = look(PRESETS["ClearNoon"])
 
 
 def with_fields(weather: Weather, **changes: float) -> Weather:
@@ -349,6 +361,6 @@ def with_fields(weather: Weather, **changes: float) -> Weather:
     return replace(weather, **changes)
 
 
-__all__ = ["PRESETS", "RANGES", "Look", "Weather", "apply_look", "interpolate",
+__all__ = ["DEFAULT_LOOK", "PRESETS", "RANGES", "Look", "Weather", "apply_look", "interpolate",
            "keyframes_from_xml", "look", "time_of_day", "weather_at", "weather_from_name",
            "with_fields"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -11,10 +13,12 @@ from sim.sensors.raster import (
     SKY_DEPTH_M,
     clip_near,
     render_camera,
+    render_rig,
     world_to_camera,
 )
 from sim.sensors.scene import Scene
 from sim.sensors.semantic import SemanticClass, colorize
+from sim.sensors.weather import DEFAULT_LOOK, look, weather_from_name
 from sim.types import ActorKind, Controller, LightState
 from tests.sim.helpers import quiet_world
 
@@ -189,18 +193,38 @@ def test_clip_near_keeps_the_front_part() -> None:
 
 
 def test_look_night_and_fog(world) -> None:
-    from sim.sensors.raster import Look
-
+    """One Look drives everything: ClearNight is dark (the rasteriser's ambient) with the sky
+    in its own colours and lamps lit; fog from the post pass fades far pixels to its colour."""
     sc = _scene(world, [(12.0, 0.0, 4.5, 2.0, 1.5, 41)])
     day = render_camera(sc, FRONT)
-    night = render_camera(sc, FRONT, Look(ambient=0.2, sky_top=(5, 8, 20),
-                                          sky_bottom=(20, 25, 40), night=True))
-    assert night.rgb[0, 0].tolist() == [5, 8, 20]  # the sky keeps its own colours
+    night_look = look(weather_from_name("ClearNight"))
+    night = render_camera(sc, FRONT, night_look)
     g = slice(FRONT.height // 2 + 5, None)
     assert night.rgb[g].mean() < 0.6 * day.rgb[g].mean()
-    fog = render_camera(sc, FRONT, Look(fog_distance_m=20.0))
+    assert night.rgb.mean() < 0.5 * day.rgb.mean()
+    plain = replace(night_look, fog_strength=0.0, sun_tint_rgb=(1.0, 1.0, 1.0))
+    top = render_camera(sc, FRONT, plain).rgb[0, 0].tolist()
+    assert np.abs(np.array(top) - night_look.sky_top_rgb).max() <= 1  # the sky's own colours
+    foggy = replace(DEFAULT_LOOK, fog_distance_m=20.0, fog_start_m=0.0, fog_strength=1.0)
+    fog = render_camera(sc, FRONT, foggy)
     far = day.depth > 60.0
-    assert np.abs(fog.rgb[far].astype(int) - (190, 195, 200)).mean() < 10
+    assert np.abs(fog.rgb[far].astype(int) - np.asarray(foggy.fog_rgb)).mean() < 10
+
+
+def test_wet_road_darker_and_rain_streaks(world) -> None:
+    """HardRainNoon: the wet ground in front is darker than at ClearNoon, and rain streaks differ
+    between rng seeds while a seed replays exactly."""
+    sc = _scene(world, [])
+    spec = CameraSpec("CAM_FRONT", 0.8, 0.0, 1.6, fov=70.0, width=352, height=192)
+    dry = render_camera(sc, spec)
+    rain = weather_from_name("HardRainNoon")
+    wet = render_rig(sc, [spec], rain, np.random.default_rng(3))["CAM_FRONT"]
+    again = render_rig(sc, [spec], rain, np.random.default_rng(3))["CAM_FRONT"]
+    other = render_rig(sc, [spec], rain, np.random.default_rng(4))["CAM_FRONT"]
+    near = (dry.semantic != SemanticClass.SKY) & (dry.depth < 15.0)
+    assert near.sum() > 500
+    assert wet.rgb[near].mean() < 0.8 * dry.rgb[near].mean()
+    assert np.array_equal(wet.rgb, again.rgb) and not np.array_equal(wet.rgb, other.rgb)
 
 
 def test_small_object_in_front_of_a_long_facade_stays_visible(world) -> None:

@@ -105,13 +105,13 @@ def test_interpolate_ends_and_middle() -> None:
 def test_look_night_darker_and_fog() -> None:
     noon, night = look(weather_from_name("ClearNoon")), look(weather_from_name("ClearNight"))
     assert night.ambient < 0.5 * noon.ambient
-    assert sum(night.sky_top_bgr) < sum(noon.sky_top_bgr)
+    assert sum(night.sky_top_rgb) < sum(noon.sky_top_rgb)
     foggy = look(Weather(fog_density=100.0))
     assert math.isfinite(foggy.fog_distance_m) and foggy.fog_distance_m < 100.0
     assert noon.fog_distance_m > 500.0
     assert math.isinf(look(Weather(fog_density=0.0)).fog_distance_m)
     sunset = look(weather_from_name("ClearSunset"))
-    assert sunset.sun_tint_bgr[2] > sunset.sun_tint_bgr[0]  # warm: more red than blue
+    assert sunset.sun_tint_rgb[0] > sunset.sun_tint_rgb[2]  # warm: more red than blue
     wet = look(weather_from_name("WetNoon"))
     assert wet.road_darkening > noon.road_darkening and wet.road_specular > noon.road_specular
     rain = look(weather_from_name("HardRainNoon"))
@@ -130,18 +130,24 @@ def test_apply_look_fog_far_closer_to_fog_colour() -> None:
     lk = look(Weather(fog_density=80.0, fog_distance=0.0))
     rgb, depth = _scene()
     out = apply_look(rgb, depth, lk, np.random.default_rng(0))
-    fog = np.asarray(lk.fog_color_bgr)
+    fog = np.asarray(lk.fog_rgb)
     near = np.abs(out[:, :10].astype(float) - fog).mean()
     far = np.abs(out[:, -10:].astype(float) - fog).mean()
     assert far < near and far < 5.0
 
 
-def test_apply_look_night_darker() -> None:
+def test_apply_look_tints_once_and_leaves_light_to_the_rasteriser() -> None:
+    """The post pass tints (sunset warm, night blue) but does not darken: the ambient light is
+    the rasteriser's (night darkness is tested on rendered images in test_camera)."""
     rgb, _ = _scene()
     rgb[:] = 180
-    day = apply_look(rgb, None, look(weather_from_name("ClearNoon")))
-    night = apply_look(rgb, None, look(weather_from_name("ClearNight")))
-    assert night.mean() < 0.5 * day.mean()
+    noon = apply_look(rgb, None, look(weather_from_name("ClearNoon")))
+    assert np.array_equal(noon, rgb)  # white tint, no fog without depth, no rain
+    sunset = apply_look(rgb, None, look(weather_from_name("ClearSunset"))).astype(int)
+    assert sunset[..., 0].mean() > sunset[..., 2].mean() + 20  # RGB: red above blue
+    night = apply_look(rgb, None, look(weather_from_name("ClearNight"))).astype(int)
+    assert night[..., 2].mean() > night[..., 0].mean()
+    assert night.mean() > 0.8 * 180
 
 
 def test_apply_look_rain_streaks_deterministic() -> None:
