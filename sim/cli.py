@@ -52,11 +52,8 @@ def run(map_name: str, seconds: float, seed: int, out: Path, vehicles: int, pede
         collisions += [ev.__dict__ | {"kind_a": ev.kind_a.name, "kind_b": ev.kind_b.name}
                        for ev in events]
         if k % 2 == 0 and (writer is not None or k % max(steps // 8, 1) == 0):
-            a = world.actors()
-            img = renderer.render(View(size, size, 0.25, tuple(world.ego.xy)),
-                                  {"xy": a.xy, "heading": a.heading, "length": a.length,
-                                   "width": a.width, "kind": a.kind, "ego": a.id == 0},
-                                  world.light_state, route.points)
+            img = renderer.render_world(world, View(size, size, 0.25, tuple(world.ego.xy)),
+                                        route.points)
             if writer is not None:
                 writer.write(img[:, :, ::-1])
             if k % max(steps // 8, 1) == 0 and len(sheet) < 8:

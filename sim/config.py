@@ -8,6 +8,7 @@ from typing import Any
 
 from sim.ego import EgoConfig
 from sim.maps import map_params
+from sim.sensors.weather import weather_from_name
 from sim.traffic import TrafficConfig
 
 DT = 1.0 / 20.0  # the fixed simulation step (s)
@@ -20,6 +21,8 @@ class WorldConfig:
     map / map_seed / map_params: which map builder, its seed and parameter overrides.
     vehicles_count / pedestrians_count: background actors held within `traffic_radius_m` of
     the ego (spawned at least `spawn_min_dist_m` away once the episode runs).
+    weather: the CARLA weather preset name (sim.sensors.weather.PRESETS) that sets weather
+    and time of day for the episode's sensors.
     """
 
     map: str = "urban"
@@ -31,6 +34,7 @@ class WorldConfig:
     spawn_min_dist_m: float = 40.0
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     ego: EgoConfig = field(default_factory=EgoConfig)
+    weather: str = "ClearNoon"
 
     def __post_init__(self):
         for key in ("vehicles_count", "pedestrians_count"):
@@ -42,6 +46,12 @@ class WorldConfig:
             if not isinstance(v, int | float) or v < 0:
                 raise ValueError(f"config: {key!r} = {v!r} must be a number >= 0")
         map_params(self.map, self.map_params)  # rejects unknown maps and bad map parameters
+        if not isinstance(self.weather, str):
+            raise ValueError(f"config: 'weather' = {self.weather!r} must be a preset name")
+        try:
+            weather_from_name(self.weather)
+        except ValueError as e:
+            raise ValueError(f"config: 'weather': {e}") from None
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> WorldConfig:

@@ -6,9 +6,13 @@
     obs, reward, terminated, truncated, info = env.step(np.array([0.5, 0.0, 0.0]))
 
 Action: Box(3) = throttle [0, 1], steer [-1, 1] (positive right), brake [0, 1] at 20 Hz.
-Observation: the ego state, float32 (14,): see `OBS_FIELDS`. Reward: metres of route progress
-per step, -10 on a collision. An episode terminates on reaching the route's end (or on a
-collision with `terminate_on_collision`) and is truncated after `duration_s`.
+Observation: the ego state, float32 (14,): see `OBS_FIELDS`. With a `sensors` config (see
+`sim.sensors.suite`), e.g. config={"sensors": {"cameras": "default", "lidar": True, "bev": True}},
+it is a Dict: "ego" (that state) plus every configured sensor (camera images, depth, semantics,
+"LIDAR_TOP" + "LIDAR_TOP_count", "bev"), rendered under the config's `weather` preset.
+Reward: metres of route progress per step, -10 on a collision. An episode terminates on
+reaching the route's end (or on a collision with `terminate_on_collision`) and is truncated
+after `duration_s`.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from highway_env.envs.common.abstract import AbstractEnv
 
 from sim.config import DT, WorldConfig
 from sim.route import Route, plan_route, random_route
+from sim.sensors.suite import SensorSuite
 from sim.topdown import TopDownRenderer, View
 from sim.world import World
 
@@ -40,6 +45,7 @@ ENV_KEYS = {
     "m_per_px": 0.2,
     "simulation_frequency": 20,  # fixed: the world steps at 20 Hz
     "policy_frequency": 20,
+    "sensors": None,  # None: the Box ego state; a dict: see sim.sensors.suite.SensorSuite
 }
 
 
@@ -77,6 +83,8 @@ class TownEnv(AbstractEnv):
                 raise ValueError(f"drivecot/Town-v0 config: {key!r} = {merged[key]!r} must be "
                                  "an integer >= 16")
         self._world_config(merged)  # validates the world part
+        if merged["sensors"] is not None:
+            SensorSuite.from_config(merged["sensors"])  # validates the sensors
         self.config = merged
 
     @staticmethod
@@ -88,13 +96,20 @@ class TownEnv(AbstractEnv):
         self.action_space = gym.spaces.Box(np.array([0.0, -1.0, 0.0], np.float32),
                                            np.array([1.0, 1.0, 1.0], np.float32),
                                            dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (len(OBS_FIELDS),), np.float32)
+        ego = gym.spaces.Box(-np.inf, np.inf, (len(OBS_FIELDS),), np.float32)
+        cfg = self.config["sensors"]
+        self.suite: SensorSuite | None = None if cfg is None else SensorSuite.from_config(cfg)
+        if self.suite is None:
+            self.observation_space = ego
+        else:
+            self.observation_space = gym.spaces.Dict({"ego": ego, **self.suite.spaces()})
 
     # ---- episode ----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         gym.Env.reset(self, seed=seed)
         if options and "config" in options:
             self.configure(options["config"])
+            self.define_spaces()
         self.time = 0.0
         self.steps = 0
         self.done = False
@@ -107,6 +122,7 @@ class TownEnv(AbstractEnv):
         if getattr(self, "world", None) is None or self.world.config != wc:
             self.world = World(wc)
             self._renderer = None
+            self._bev_renderer = None
         episode_seed = int(self.np_random.integers(2 ** 31 - 1))
         rng = np.random.default_rng(episode_seed)
         if self.config["route"] is not None:
@@ -115,6 +131,7 @@ class TownEnv(AbstractEnv):
         else:
             self.route = random_route(self.world.map, rng, self.config["route_length_m"])
         self.world.reset(episode_seed, self.route.points[0], float(self.route.heading[0]))
+        self._sensor_rng = np.random.default_rng(episode_seed)  # rain streaks
         self.route_index = 0
         self.collisions: list = [e for e in self.world.events if e.id_a == 0 or e.id_b == 0]
 
@@ -142,7 +159,18 @@ class TownEnv(AbstractEnv):
         d = np.sum((pts[lo:hi] - self.world.ego.xy) ** 2, axis=1)
         self.route_index = lo + int(np.argmin(d))
 
-    def _observe(self) -> np.ndarray:
+    def _observe(self) -> np.ndarray | dict[str, np.ndarray]:
+        ego = self._ego_state()
+        if self.suite is None:
+            return ego
+        if self.suite.bev and self._bev_renderer is None:
+            self._bev_renderer = TopDownRenderer(self.world.map,
+                                                 px_per_m=1.0 / self.suite.bev_m_per_px)
+        return {"ego": ego, **self.suite.observe(self.world, self._sensor_rng,
+                                                 self._bev_renderer)}
+
+    def _ego_state(self) -> np.ndarray:
+        """The ego state (14,) float32, see OBS_FIELDS."""
         w, e = self.world, self.world.ego
         lt = w.map.lanes
         lane = w.ego_lane
@@ -174,12 +202,9 @@ class TownEnv(AbstractEnv):
             return None
         if self._renderer is None:
             self._renderer = TopDownRenderer(self.world.map, px_per_m=1.0 / self.config["m_per_px"])
-        a = self.world.actors()
         view = View(self.config["screen_width"], self.config["screen_height"],
                     self.config["m_per_px"], tuple(self.world.ego.xy))
-        actors = {"xy": a.xy, "heading": a.heading, "length": a.length, "width": a.width,
-                  "kind": a.kind, "ego": a.id == 0}
-        return self._renderer.render(view, actors, self.world.light_state, self.route.points)
+        return self._renderer.render_world(self.world, view, self.route.points)
 
     def close(self) -> None:
         self.done = True

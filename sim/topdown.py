@@ -165,6 +165,13 @@ class TopDownRenderer:
                          (255, 255, 255), 1, cv2.LINE_AA, shift=4)
         return self._crop(img, view)
 
+    def render_world(self, world, view: View, route: np.ndarray | None = None) -> np.ndarray:
+        """`render` of a `sim.world.World`'s actors (the ego marked) and light states."""
+        a = world.actors()
+        actors = {"xy": a.xy, "heading": a.heading, "length": a.length, "width": a.width,
+                  "kind": a.kind, "ego": a.id == 0}
+        return self.render(view, actors, world.light_state, route)
+
     def _crop(self, img: np.ndarray, view: View) -> np.ndarray:
         scale = 1.0 / (view.m_per_px * self.px_per_m)
         c = (np.asarray(view.center) - self.origin) * self.px_per_m

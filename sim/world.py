@@ -16,6 +16,7 @@ from sim.ego import EgoState, ego_step
 from sim.map import Map
 from sim.maps import build_map
 from sim.scripted import Scripted
+from sim.sensors.weather import Weather, weather_from_name
 from sim.signals import Signals
 from sim.traffic import Traffic
 from sim.types import ActorKind, Controller
@@ -40,6 +41,7 @@ class World:
     def __init__(self, config: WorldConfig | None = None):
         config = config or WorldConfig()
         self.config = config
+        self.weather: Weather = weather_from_name(config.weather)  # for the sensors
         self.map = get_map(config)
         self.signals = Signals(self.map)
         self.collisions = CollisionDetector(self.map)

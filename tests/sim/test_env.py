@@ -163,3 +163,47 @@ def test_collision_penalised(terminate: bool) -> None:
     assert pid in {info["collisions"][0].id_a, info["collisions"][0].id_b}
     assert len(u.collisions) == 1
     env.close()
+
+
+SENSORS = {"cameras": [{"id": "CAM_FRONT", "x": 0.8, "y": 0.0, "z": 1.6}],
+           "camera_size": [128, 64], "lidar": {"channels": 4, "horizontal_resolution_deg": 4.0},
+           "depth": True, "semantic": True, "bev": True, "bev_size": 64}
+
+
+def test_sensors_dict_observation_and_check_env() -> None:
+    """A small sensor config: a Dict observation (ego state, camera RGB / depth / semantic,
+    zero-padded LiDAR with its count, BEV) that gymnasium's checker accepts."""
+    env = _make({"sensors": SENSORS, "weather": "HardRainNoon"}, render_mode="rgb_array")
+    space = env.observation_space
+    assert isinstance(space, gym.spaces.Dict)
+    assert set(space) == {"ego", "CAM_FRONT", "CAM_FRONT_depth", "CAM_FRONT_semantic",
+                          "LIDAR_TOP", "LIDAR_TOP_count", "bev"}
+    assert space["CAM_FRONT"].shape == (64, 128, 3) and space["LIDAR_TOP"].shape == (360, 4)
+    obs, _ = env.reset(seed=0)
+    assert space.contains(obs)
+    n = int(obs["LIDAR_TOP_count"])
+    assert 0 < n <= 360 and not obs["LIDAR_TOP"][n:].any()
+    assert obs["CAM_FRONT"].std() > 5 and obs["bev"].shape == (64, 64, 3)
+    check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("sensors, words", [
+    ({"cameras": [{"id": "C", "x": 0, "y": 0, "z": 1.5, "fov": 0.0}]}, ["fov", "0.0"]),
+    ({"cameras": [{"id": "C", "x": 0, "y": 0, "z": 1.5, "zoom": 2}]}, ["'zoom'", "value 2"]),
+    ({"lidar": {"channels": 0}}, ["channels=0"]),
+    ({"radar": True}, ["'radar'"]),
+    ({"camera_size": [0, 10]}, ["camera_size"]),
+])
+def test_bad_sensor_config_raises(sensors: dict, words: list[str]) -> None:
+    """Bad sensor configs fail when the env is made, naming the key and value."""
+    with pytest.raises(ValueError) as err:
+        _make({"sensors": sensors})
+    for w in words:
+        assert w in str(err.value), str(err.value)
+
+
+def test_bad_weather_lists_presets() -> None:
+    with pytest.raises(ValueError, match="ClearNoon") as err:
+        _make({"weather": "Sunny"})
+    assert "'Sunny'" in str(err.value) and "HardRainNight" in str(err.value)
