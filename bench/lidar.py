@@ -19,29 +19,9 @@ import time
 
 import numpy as np
 
-from sim.config import WorldConfig
-from sim.follower import RouteFollower
-from sim.route import random_route
+from sim.sensors.contact import standard_world
 from sim.sensors.lidar import LidarSpec, scan_world, world_boxes
 from sim.sensors.weather import apply_look, look, weather_from_name
-from sim.world import World
-
-
-def standard_world(steps: int, seed: int = 0) -> World:
-    """The bench/sim_step.py standard scene, stepped `steps` times along a random route."""
-    cfg = WorldConfig(map="urban", vehicles_count=60, pedestrians_count=30,
-                      traffic_radius_m=2000.0, spawn_min_dist_m=0.0)
-    world = World(cfg)
-    rng = np.random.default_rng(seed)
-    route = random_route(world.map, rng, 600.0)
-    world.reset(seed, route.points[0], float(route.heading[0]))
-    driver = RouteFollower(route)
-    lt = world.map.lanes
-    for _ in range(steps):
-        e = world.ego
-        limit = float(lt.speed_limit[world.ego_lane]) if world.ego_lane >= 0 else 8.0
-        world.step(*driver.control(e.xy, e.heading, e.speed, limit, world.traffic.xy))
-    return world
 
 
 def median_ms(fn, repeats: int) -> float:
