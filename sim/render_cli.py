@@ -6,11 +6,11 @@
 Steps the standard scene (`sim.sensors.contact.standard_world`: traffic, pedestrians, the ego on
 a route through junctions) `--steps` times (the default 140 puts the ego of urban seed 0 about
 16 m before the stop line of a signalised junction), renders the default six-camera rig under
-the weather preset and writes to DIR: CAM_*.png (RGB), CAM_*_depth.png (16-bit, cm along the optical axis,
-the sky and anything past 655.35 m saturated at 65535), CAM_*_semantic.png (CARLA palette),
-lidar.png (a 32-channel scan from above, 50 m to each edge), bev.png (top-down, 100 m across)
-and contact_sheet.png (the six views and the BEV). A bad --weather exits non-zero naming the
-valid presets.
+the weather preset and writes to DIR: CAM_*.png (RGB), CAM_*_depth.png (16-bit, cm along the
+optical axis, the sky and anything past 655.35 m saturated at 65535), CAM_*_semantic.png
+(CARLA palette), lidar.png (a 32-channel scan from above, 50 m to each edge), bev.png
+(top-down, 100 m across) and contact_sheet.png (the six views and the BEV). A bad --weather
+exits non-zero naming the valid presets.
 """
 
 from __future__ import annotations
