@@ -1,8 +1,9 @@
 """Sensor speed on the standard scene of bench/sim_step.py (urban 3x3, 60 vehicles, 30
 pedestrians, the ego on a route, ~100 steps in): all six cameras (RGB) at 704x384 and at
-1600x900, and the top-down BEV (400x400). Medians over repetitions, one core.
-Prints one JSON object as its last line: cams6_704x384_ms, cams6_1600x900_ms, bev_ms,
-lidar_ms (null here: the LiDAR benchmark is its own), plus context: scene_ms (the per-frame
+1600x900 (ClearNoon: the default Look, with its light haze post pass), the default 32-channel
+LiDAR (`scan_world`) and the top-down BEV (400x400). Medians over repetitions, one core.
+Prints one JSON object as its last line: cams6_704x384_ms, cams6_1600x900_ms, lidar_ms,
+bev_ms, plus context: scene_ms (the per-frame
 snapshot all cameras share), the six cameras with depth and semantics too, without
 anti-aliasing, and the fastest repetition. Configurations are timed interleaved.
 """
@@ -23,6 +24,7 @@ import numpy as np
 
 from sim.sensors.camera import rig
 from sim.sensors.contact import standard_world
+from sim.sensors.lidar import LidarSpec, scan_world
 from sim.sensors.raster import render_camera
 from sim.sensors.scene import Scene
 from sim.topdown import TopDownRenderer, View
@@ -58,20 +60,18 @@ def main() -> None:
                         for sp in specs]
 
     td = TopDownRenderer(world.map)
-    a = world.actors()
-    actors = {"xy": a.xy, "heading": a.heading, "length": a.length, "width": a.width,
-              "kind": a.kind, "ego": a.id == 0}
+    lidar = LidarSpec(channels=32)
     view = View(400, 400, 0.25, (float(world.ego.x), float(world.ego.y)))
     t = interleaved_ms({
         "cams6_704x384_ms": cams(small),
         "cams6_1600x900_ms": cams(big),
-        "bev_ms": lambda: td.render(view, actors, world.light_state),
+        "lidar_ms": lambda: scan_world(world, lidar),
+        "bev_ms": lambda: td.render_world(world, view),
         "scene_ms": lambda: Scene.from_world(world),
         "cams6_704x384_rgb_depth_sem_ms": lambda: [render_camera(scene, sp) for sp in small],
         "cams6_704x384_no_aa_ms": cams(small, antialias=False),
     }, args.reps)
     out = {k: round(float(np.median(v)), 2) for k, v in t.items()}
-    out["lidar_ms"] = None
     out["cams6_704x384_min_ms"] = round(float(np.min(t["cams6_704x384_ms"])), 2)
     out["faces_in_scene"] = len(scene.faces)
     print(json.dumps(out))

@@ -189,6 +189,10 @@ FOG_EXTINCTION_PER_M = 0.04  # at fog_density 100
 RAIN_EXTINCTION_PER_M = 0.008  # at precipitation 100
 RAIN_STREAKS_PER_MPX = 1500.0  # at precipitation 100, per million pixels
 SKY_DISTANCE_M = 1000.0  # how far fog takes the sky (and anything farther) to be
+# Dry weather with at most this fog_density (CARLA's clear / cloudy / wet presets' 2..3) is a
+# light haze that the rasteriser's horizon haze already draws: no fog post pass (it would cost
+# a depth pass and a blend per camera for a few grey levels).
+HAZE_FOG_DENSITY = 3.0
 
 RGB = tuple[float, float, float]
 
@@ -247,10 +251,11 @@ def look(weather: Weather) -> Look:
     - sun = smoothstep((alt + 5) / 25); ambient = 0.18 + 0.82 sun (1 - 0.45 c)(1 - 0.2 p),
       so night sits at 0.18 and a clear noon near 1.
     - warmth = smoothstep((25 - alt) / 20) when alt > -4 (dimmed by clouds): the tint goes
-      from white to (1.15, 0.88, 0.72) RGB; at night (alt < 0) towards moonlight (0.85, 0.97, 1.1).
-    - fog extinction k = 0.04 f + 0.008 p per m; fog_distance_m = 1 / k (inf if k = 0),
-      visibility 3 / k; fog_strength = min(0.3 + 1.5 f + 0.3 p, 1): a light haze at most
-      in clear weather, full fog when dense.
+      from white to (1.15, 0.88, 0.72) RGB; at night (alt < 0) towards moonlight
+      (0.85, 0.97, 1.1).
+    - fog extinction k = 0.04 f + 0.008 p per m; fog_distance_m = 1 / k (inf if k = 0, or if
+      dry with fog_density <= HAZE_FOG_DENSITY: haze only), visibility 3 / k;
+      fog_strength = min(0.3 + 1.5 f + 0.3 p, 1): full fog when dense.
     - fog colour: halfway between the sky's bottom colour and grey 200, times
       (0.1 + 0.9 ambient), so night fog is dark.
     - rain: 1500 p streaks per Mpx, length (0.03 + 0.05 p) x height, slant 30 x wind deg.
@@ -281,7 +286,8 @@ def look(weather: Weather) -> Look:
     bot = tuple(v * dim for v in bot)
 
     k = FOG_EXTINCTION_PER_M * f + RAIN_EXTINCTION_PER_M * p
-    fog_d = 1.0 / k if k > 0 else _INF
+    haze_only = w.fog_density <= HAZE_FOG_DENSITY and p == 0.0
+    fog_d = 1.0 / k if k > 0 and not haze_only else _INF
     fog_col = _mix(bot, (200.0, 200.0, 200.0), 0.5)
     fog_col = tuple(min(v * (0.1 + 0.9 * ambient), 255.0) for v in fog_col)
     wet = max(w.wetness, w.precipitation_deposits, 60.0 * p) / 100
