@@ -19,8 +19,9 @@ import time
 import numpy as np
 
 from expert.policy import Expert
-from sim.config import DT, WorldConfig
+from sim.config import DT
 from sim.route import random_route
+from sim.standard import standard_config
 from sim.world import World
 
 
@@ -29,8 +30,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    world = World(WorldConfig(map="urban", vehicles_count=60, pedestrians_count=30,
-                              traffic_radius_m=2000.0, spawn_min_dist_m=0.0))
+    world = World(standard_config())
     rng = np.random.default_rng(args.seed)
     route = random_route(world.map, rng, 600.0)
     world.reset(args.seed, route.points[0], float(route.heading[0]))

@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
-from sim.sensors.contact import standard_world
 from sim.sensors.lidar import LidarSpec, scan_world, world_boxes
 from sim.sensors.weather import apply_look, look, weather_from_name
+from sim.standard import standard_world
 
 
 def median_ms(fn, repeats: int) -> float:

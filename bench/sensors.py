@@ -23,10 +23,10 @@ import cv2
 import numpy as np
 
 from sim.sensors.camera import rig
-from sim.sensors.contact import standard_world
 from sim.sensors.lidar import LidarSpec, scan_world
 from sim.sensors.raster import render_camera
 from sim.sensors.scene import Scene
+from sim.standard import standard_world
 from sim.topdown import TopDownRenderer, View
 
 cv2.setNumThreads(1)

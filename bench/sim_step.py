@@ -21,44 +21,24 @@ import time
 
 import numpy as np
 
-from sim.config import WorldConfig
-from sim.follower import RouteFollower
-from sim.route import random_route
-from sim.world import World
+from sim.standard import StandardScene, standard_config
 
 
 def scene_step_time(vehicles: int, pedestrians: int, steps: int, map_params: dict | None = None,
                     seed: int = 0) -> tuple[float, int]:
-    """Seconds per world step (median over blocks of 200 steps) and the actor count reached."""
-    cfg = WorldConfig(map="urban", map_params=map_params or {}, vehicles_count=vehicles,
-                      pedestrians_count=pedestrians, traffic_radius_m=2000.0,
-                      spawn_min_dist_m=0.0)
-    world = World(cfg)
-    rng = np.random.default_rng(seed)
-    route = random_route(world.map, rng, 600.0)
-    world.reset(seed, route.points[0], float(route.heading[0]))
-    driver = RouteFollower(route)
-    lt = world.map.lanes
-
-    def tick() -> None:
-        nonlocal driver
-        e = world.ego
-        limit = float(lt.speed_limit[world.ego_lane]) if world.ego_lane >= 0 else 8.0
-        if driver.i >= len(driver.route) - 5:  # route done: a new one from here
-            driver = RouteFollower(random_route(world.map, rng, 600.0))
-            world.reset(seed + world.steps, driver.route.points[0],
-                        float(driver.route.heading[0]))
-        world.step(*driver.control(e.xy, e.heading, e.speed, limit, world.traffic.xy))
-
+    """Seconds per world step (median over blocks of 200 steps, the route follower included)
+    and the vehicle count reached."""
+    scene = StandardScene(standard_config(vehicles=vehicles, pedestrians=pedestrians,
+                                          map_params=map_params), seed)
     for _ in range(200):
-        tick()
+        scene.step()
     blocks = []
     for _ in range(max(steps // 200, 1)):
         t0 = time.perf_counter()
         for _ in range(200):
-            tick()
+            scene.step()
         blocks.append((time.perf_counter() - t0) / 200)
-    return float(np.median(blocks)), len(world.traffic)
+    return float(np.median(blocks)), len(scene.world.traffic)
 
 
 def highway_env_substep_time(vehicles: int, env_steps: int) -> float:

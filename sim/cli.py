@@ -41,13 +41,10 @@ def run(map_name: str, seconds: float, seed: int, out: Path, vehicles: int, pede
     steps = round(seconds / DT)
     sheet, collisions = [], []
     sim_time = 0.0
-    lt = world.map.lanes
     t_start = time.perf_counter()
     for k in range(steps):
-        e = world.ego
-        limit = float(lt.speed_limit[world.ego_lane]) if world.ego_lane >= 0 else 8.0
         t0 = time.perf_counter()
-        events = world.step(*driver.control(e.xy, e.heading, e.speed, limit, world.traffic.xy))
+        events = world.step(*driver.drive(world))
         sim_time += time.perf_counter() - t0
         collisions += [ev.__dict__ | {"kind_a": ev.kind_a.name, "kind_b": ev.kind_b.name}
                        for ev in events]

@@ -38,6 +38,13 @@ class RouteFollower:
         """Distance driven along the route (m), from the nearest point reached."""
         return float(self.i)
 
+    def drive(self, world) -> tuple[float, float, float]:
+        """Control for the world's ego: the lane's limit (8 m/s off lanes), keeping clear of
+        the traffic."""
+        e, lane = world.ego, world.ego_lane
+        limit = float(world.map.lanes.speed_limit[lane]) if lane >= 0 else 8.0
+        return self.control(e.xy, e.heading, e.speed, limit, world.traffic.xy)
+
     def control(self, ego_xy: np.ndarray, ego_heading: float, ego_speed: float,
                 speed_limit_mps: float, others_xy: np.ndarray) -> tuple[float, float, float]:
         """others_xy (N, 2): actors to keep clear of (m)."""

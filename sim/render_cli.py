@@ -3,7 +3,7 @@
     drivecot-render --map urban --weather ClearNoon --seed 0 --out DIR [--steps 140]
                     [--width 704 --height 384]
 
-Steps the standard scene (`sim.sensors.contact.standard_world`: traffic, pedestrians, the ego on
+Steps the standard scene (`sim.standard.standard_world`: traffic, pedestrians, the ego on
 a route through junctions) `--steps` times (the default 140 puts the ego of urban seed 0 about
 16 m before the stop line of a signalised junction), renders the default six-camera rig under
 the weather preset and writes to DIR: CAM_*.png (RGB), CAM_*_depth.png (16-bit, cm along the
@@ -23,12 +23,13 @@ import numpy as np
 
 from sim.maps import MAP_BUILDERS
 from sim.sensors.camera import rig
-from sim.sensors.contact import contact_sheet, standard_world
+from sim.sensors.contact import contact_sheet
 from sim.sensors.lidar import LidarSpec, lidar_topdown_png, scan_world
 from sim.sensors.raster import render_rig
 from sim.sensors.scene import Scene
 from sim.sensors.semantic import colorize
 from sim.sensors.weather import PRESETS, weather_from_name
+from sim.standard import standard_world
 from sim.topdown import TopDownRenderer, View
 
 

@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from highway_env.road.lane import LineType
 
-from sim.geometry import box_corners, lateral
+from sim.geometry import box_corners
 from sim.map import Map, PropKind
+from sim.markings import LaneLine, band, crosswalk_stripes, lane_lines
 from sim.types import ActorKind, LaneKind, LightState
 
 BGR = {
@@ -57,11 +57,8 @@ class TopDownRenderer:
 
     def _line(self, img, pts, colour, thickness=1, dashed=False) -> None:
         px = self.to_px(pts)
-        if dashed:
-            for k in range(0, len(px) - 3, 6):
-                cv2.polylines(img, [px[k:k + 4]], False, colour, thickness, cv2.LINE_AA, shift=4)
-        else:
-            cv2.polylines(img, [px], False, colour, thickness, cv2.LINE_AA, shift=4)
+        pieces = LaneLine(px, dashed, False).dashes()
+        cv2.polylines(img, pieces, False, colour, thickness, cv2.LINE_AA, shift=4)
 
     def _draw_static(self, w: int, h: int) -> np.ndarray:
         m = self.map
@@ -82,33 +79,11 @@ class TopDownRenderer:
                   LaneKind.PARKING: BGR["parking"]}
         for i in range(len(lt)):
             self._band(img, lt.polyline(i), float(lt.width[i]), colour[LaneKind(lt.kind[i])])
-        for cw in m.crosswalks:
-            a, b = cw.ends
-            d = (b - a) / max(np.linalg.norm(b - a), 1e-6)
-            mid = cw.polygon.mean(axis=0)
-            along = cw.polygon[1] - cw.polygon[0]
-            n = int(np.linalg.norm(b - a) / 1.0)
-            for k in range(n):
-                c = a + d * (k + 0.5)
-                c = c + np.dot(mid - c, along / np.linalg.norm(along)) * along / np.linalg.norm(
-                    along)
-                strip = np.stack([c - d * 0.25 - along / 2, c - d * 0.25 + along / 2,
-                                  c + d * 0.25 + along / 2, c + d * 0.25 - along / 2])
-                self._poly(img, strip, BGR["white"])
-        for i in range(len(lt)):
-            if lt.junction[i] >= 0:
-                continue
-            pts = lt.polyline(i)
-            left, right = m.network.get_lane(lt.network_index[i]).line_types
-            hw = lt.width[i] / 2
-            hd = lt.point_heading[lt.start[i]: lt.start[i] + lt.count[i]]
-            for kind, sign in ((left, -1.0), (right, 1.0)):
-                if kind == LineType.NONE:
-                    continue
-                edge = pts + sign * hw * lateral(hd)
-                centre_line = sign < 0 and lt.left[i] < 0 and lt.kind[i] == LaneKind.DRIVING
-                col = BGR["yellow"] if centre_line else BGR["white"]
-                self._line(img, edge, col, 1, dashed=kind == LineType.STRIPED)
+        for strip in crosswalk_stripes(m):
+            self._poly(img, strip, BGR["white"])
+        for line in lane_lines(m):
+            self._line(img, line.points, BGR["yellow"] if line.yellow else BGR["white"], 1,
+                       dashed=line.dashed)
         for x in m.lights:
             self._line(img, x.stop_line, BGR["white"], 2)
         for x in m.stop_signs:
@@ -129,9 +104,7 @@ class TopDownRenderer:
         return img
 
     def _band(self, img: np.ndarray, pts: np.ndarray, width: float, colour: tuple) -> None:
-        d = np.gradient(pts, axis=0)
-        lat = lateral(np.arctan2(d[:, 1], d[:, 0])) * width / 2
-        self._poly(img, np.concatenate([pts - lat, (pts + lat)[::-1]]), colour)
+        self._poly(img, band(pts, width), colour)
 
     def render(self, view: View, actors: dict | None = None, light_states: np.ndarray | None = None,
                route: np.ndarray | None = None) -> np.ndarray:

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from highway_env.road.lane import LineType
 
 from sim.actors import ActorTable
 from sim.geometry import lateral
 from sim.map import Map, PropKind
+from sim.markings import band, crosswalk_stripes, lane_lines
 from sim.sensors.semantic import SemanticClass as S
 from sim.types import ActorKind, LaneKind
 
@@ -437,59 +437,28 @@ class StaticGeometry:
     faces: FaceSet
 
 
-def _band(pts: np.ndarray, width: float) -> np.ndarray:
-    d = np.gradient(pts, axis=0) if len(pts) > 2 else np.repeat(pts[1:] - pts[:1], len(pts), 0)
-    lat = lateral(np.arctan2(d[:, 1], d[:, 0])) * width / 2
-    return np.concatenate([pts - lat, (pts + lat)[::-1]])
-
-
 def ground_polygons(m: Map) -> GroundPolygons:
     """Sidewalks, junctions, lanes (driving / bike / parking), crosswalk stripes, lane markings
     (solid / dashed, white / yellow) and stop lines, in that drawing order."""
     polys: list[tuple[np.ndarray, int, tuple]] = []
     G = GROUND_RGB
     for sw in m.sidewalks:
-        polys.append((_band(sw.polyline, sw.width_m), S.SIDEWALK, G["sidewalk"]))
+        polys.append((band(sw.polyline, sw.width_m), S.SIDEWALK, G["sidewalk"]))
     for j in m.junctions:
         polys.append((j.polygon, S.ROAD, G["junction"]))
     lt = m.lanes
     kind_rgb = {LaneKind.DRIVING: G["road"], LaneKind.BIKE: G["bike"],
                 LaneKind.PARKING: G["parking"]}
     for i in range(len(lt)):
-        polys.append((_band(lt.polyline(i), float(lt.width[i])), S.ROAD,
+        polys.append((band(lt.polyline(i), float(lt.width[i])), S.ROAD,
                       kind_rgb[LaneKind(int(lt.kind[i]))]))
-    for cw in m.crosswalks:
-        a, b = cw.ends
-        d = (b - a) / max(np.linalg.norm(b - a), 1e-6)
-        mid = cw.polygon.mean(axis=0)
-        along = cw.polygon[1] - cw.polygon[0]
-        u = along / max(np.linalg.norm(along), 1e-6)
-        for k in range(int(np.linalg.norm(b - a) / 1.0)):
-            c = a + d * (k + 0.5)
-            c = c + np.dot(mid - c, u) * u
-            polys.append((np.stack([c - d * 0.25 - along / 2, c - d * 0.25 + along / 2,
-                                    c + d * 0.25 + along / 2, c + d * 0.25 - along / 2]),
-                          S.ROADLINE, G["white"]))
-    for i in range(len(lt)):
-        if lt.junction[i] >= 0:
-            continue
-        pts = lt.polyline(i)
-        left, right = m.network.get_lane(lt.network_index[i]).line_types
-        hw = lt.width[i] / 2
-        hd = lt.point_heading[lt.start[i]: lt.start[i] + lt.count[i]]
-        for kind, sign in ((left, -1.0), (right, 1.0)):
-            if kind == LineType.NONE:
-                continue
-            edge = pts + sign * (hw - 0.1) * lateral(hd)
-            centre_line = sign < 0 and lt.left[i] < 0 and lt.kind[i] == LaneKind.DRIVING
-            col = G["yellow"] if centre_line else G["white"]
-            if kind == LineType.STRIPED:
-                for k in range(0, len(edge) - 3, 6):
-                    polys.append((_band(edge[k:k + 4], 0.15), S.ROADLINE, col))
-            else:
-                polys.append((_band(edge, 0.15), S.ROADLINE, col))
+    for strip in crosswalk_stripes(m):
+        polys.append((strip, S.ROADLINE, G["white"]))
+    for line in lane_lines(m, inset_m=0.1):
+        col = G["yellow"] if line.yellow else G["white"]
+        polys.extend((band(piece, 0.15), S.ROADLINE, col) for piece in line.dashes())
     for x in list(m.lights) + list(m.stop_signs):
-        polys.append((_band(x.stop_line, 0.45), S.ROADLINE, G["white"]))
+        polys.append((band(x.stop_line, 0.45), S.ROADLINE, G["white"]))
     count = np.array([len(p) for p, _, _ in polys], np.int64)
     xy = np.concatenate([p for p, _, _ in polys])
     return GroundPolygons(np.concatenate([xy, np.zeros((len(xy), 1))], 1),

@@ -27,11 +27,8 @@ def _episode(cfg: WorldConfig, seed: int, steps: int = 300) -> tuple[str, World,
     route = random_route(world.map, np.random.default_rng(0), 300.0)
     world.reset(seed, route.points[0], float(route.heading[0]))
     driver = RouteFollower(route)
-    lt = world.map.lanes
     for _ in range(steps):
-        e = world.ego
-        limit = float(lt.speed_limit[world.ego_lane]) if world.ego_lane >= 0 else 8.0
-        world.step(*driver.control(e.xy, e.heading, e.speed, limit, world.traffic.xy))
+        world.step(*driver.drive(world))
     return world.actors().digest(), world, driver.progress_m()
 
 
