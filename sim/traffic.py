@@ -7,9 +7,14 @@ and carries the next `K` lanes it will drive (`path`). Per step, for all actors 
   of its path that holds one;
 - hold points: an actor stops at the stop line of a junction entry until the junction grants it
   passage: red lights hold it (yellow too unless it cannot stop comfortably), stop signs hold it
-  until it has stopped; the grant requires every conflicting connector to be clear, the exit to
-  have room, and goes to higher-priority movements first (straight before permissive left,
-  major road before minor, first stopped first served at all-way stops);
+  until it has stopped; the grant requires every conflicting connector (a truck-sized swept box
+  test at map build) to be clear, the exit to have room and no higher-ranked vehicle to be due
+  within `yield_time_s`; ranks: straight before permissive left, major road before minor, first
+  stopped first served at all-way stops, and anyone who waited `patience_s` goes first;
+- near the start of a connector an occupant also stands on its sibling connectors (those
+  leaving the same entry lane), so followers keep their distance until the paths diverge;
+- free obstacles (pedestrians on the road, the ego off its lane or in a junction) stop an actor
+  when they are in the box ahead of it, or right beside it while it stands;
 - speed: the Intelligent Driver Model towards the leader or the hold point, with desired speed
   capped by the speed limit, the lane's curvature and, ahead of time, the next lane's limit;
 - lane changes on multi-lane roads when a slower leader blocks and the target gaps are safe,
