@@ -58,7 +58,7 @@ class RouteFileError(ValueError):
     def __init__(self, path: str, line: int, element: str | None, attribute: str | None,
                  problem: str):
         self.path, self.line, self.element, self.attribute = path, line, element, attribute
-        where = f"{path}, line {line}"
+        where = f"{path}, line {line}" if line > 0 else path
         if element is not None:
             where += f", element <{element}>"
         if attribute is not None:

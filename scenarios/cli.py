@@ -1,0 +1,78 @@
+"""`drivecot-routes`: inspect and generate route files.
+
+    drivecot-routes inspect FILE                      one JSON object describing the file
+    drivecot-routes generate --n N --seed S --out FILE [--split train]
+
+Errors (a malformed file, a bad argument) print the message on stderr and exit with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from scenarios.route_file import RouteSpec, read_routes, write_routes
+from scenarios.route_sets import SPLITS, generate_routes
+from sim.sensors.weather import time_of_day
+
+WEATHER_FIELDS = ("cloudiness", "precipitation", "precipitation_deposits", "wetness",
+                  "sun_altitude_angle", "sun_azimuth_angle", "fog_density", "wind_intensity")
+
+
+def route_summary(route: RouteSpec) -> dict[str, Any]:
+    """A JSON-ready description of one route: id, town, waypoint count, weathers (percentage,
+    main fields, time of day) and scenarios (name, type, trigger point, parameters)."""
+    return {
+        "id": route.id,
+        "town": route.town,
+        "num_waypoints": len(route.waypoints),
+        "weathers": [{"route_percentage": pct, "time_of_day": time_of_day(w),
+                      **{f: getattr(w, f) for f in WEATHER_FIELDS}} for pct, w in route.weathers],
+        "num_scenarios": len(route.scenarios),
+        "scenarios": [{"name": s.name, "type": s.type,
+                       "trigger_point": dict(zip(("x", "y", "z", "yaw"), s.trigger_point,
+                                                 strict=True)),
+                       "params": {k: v.to_json() for k, v in s.params.items()}}
+                      for s in route.scenarios],
+    }
+
+
+def inspect_file(path: str) -> dict[str, Any]:
+    """The `inspect` JSON object of a route file."""
+    routes = read_routes(path)
+    return {"file": path, "num_routes": len(routes),
+            "routes": [route_summary(r) for r in routes]}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="drivecot-routes", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    p_in = sub.add_parser("inspect", help="print one JSON object describing a route file")
+    p_in.add_argument("file")
+    p_gen = sub.add_parser("generate", help="generate a route set into a route file")
+    p_gen.add_argument("--n", type=int, required=True, help="number of routes")
+    p_gen.add_argument("--seed", type=int, required=True, help="generator seed")
+    p_gen.add_argument("--out", required=True, help="route file to write (.xml)")
+    p_gen.add_argument("--split", default="train", choices=SPLITS,
+                       help="which map seed pool (eval shares none with the others)")
+    args = ap.parse_args(argv)
+    try:
+        if args.cmd == "inspect":
+            print(json.dumps(inspect_file(args.file), indent=1))
+        else:
+            routes = generate_routes(args.n, args.seed, args.split)
+            write_routes(args.out, routes)
+            print(json.dumps({"out": args.out, "split": args.split, "seed": args.seed,
+                              "num_routes": len(routes),
+                              "num_scenarios": sum(len(r.scenarios) for r in routes)}))
+    except (ValueError, OSError) as e:
+        print(f"drivecot-routes: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
