@@ -1,0 +1,85 @@
+"""Generated route sets: deterministic, scenarios on their routes, disjoint map seeds, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from scenarios.catalog import EXCLUDED_TYPES, SCENARIO_TYPES
+from scenarios.cli import main
+from scenarios.route_file import dense_route, read_routes, routes_to_xml, scenarios_on_route
+from scenarios.route_sets import BUILTIN_SETS, SPLIT_SEEDS, builtin_routes, generate_routes
+
+
+@pytest.fixture(scope="module")
+def routes():
+    return generate_routes(4, 11, "train")
+
+
+def test_catalogue_has_the_29_types():
+    assert len(SCENARIO_TYPES) == 29
+    assert not set(EXCLUDED_TYPES) & set(SCENARIO_TYPES)
+    assert SCENARIO_TYPES["InvadingTurn"].defaults["offset"].value == 0.25
+    assert SCENARIO_TYPES["SignalizedJunctionLeftTurn"].defaults[
+        "source_dist_interval"].range == (25, 50)
+
+
+def test_deterministic(routes):
+    again = generate_routes(4, 11, "train")
+    assert routes_to_xml(routes) == routes_to_xml(again)
+    assert routes_to_xml(routes) != routes_to_xml(generate_routes(4, 12, "train"))
+
+
+def test_routes_are_a_mix_and_scenarios_lie_on_them(routes):
+    assert {r.town.split(":")[0] for r in routes} == {"urban", "residential", "rural", "highway"}
+    for r in routes:
+        assert 400 * 0.9 <= float(np.linalg.norm(np.diff(r.waypoints[:, :2], axis=0),
+                                                 axis=1).sum()) <= 1100
+        assert [p for p, _ in r.weathers] == [0.0, 100.0]
+        assert r.scenarios, r.id
+        assert all(s.type in SCENARIO_TYPES for s in r.scenarios)
+        dense = dense_route(r, r.build_map())
+        kept, dropped = scenarios_on_route(r, dense)
+        assert not dropped, [d.reason for d in dropped]
+        for k in kept:
+            assert k.distance_m < 2.0 and k.yaw_error_deg < 10.0
+        if any(s.type == "ParkingExit" for s in r.scenarios):
+            assert r.scenarios[0].type == "ParkingExit"
+
+
+def test_split_seed_pools_are_disjoint():
+    pools = {k: set(v) for k, v in SPLIT_SEEDS.items()}
+    for a in pools:
+        for b in pools:
+            if a < b:
+                assert not pools[a] & pools[b]
+
+
+def test_eval_shares_no_map_seed_with_the_others():
+    towns = {name: {r.town for r in builtin_routes(name)} for name in BUILTIN_SETS}
+    assert [len(builtin_routes(n)) for n in ("train", "val", "test", "eval")] == [12, 3, 3, 6]
+    others = towns["train"] | towns["val"] | towns["test"]
+    assert not towns["eval"] & others
+    eval_seeds = {int(t.split(":")[1]) for t in towns["eval"]}
+    other_seeds = {int(t.split(":")[1]) for t in others}
+    assert not eval_seeds & other_seeds
+    assert builtin_routes("eval") == builtin_routes("eval")
+
+
+def test_unknown_split():
+    with pytest.raises(ValueError, match="unknown split"):
+        generate_routes(1, 0, "nope")
+
+
+def test_generate_cli_writes_a_file_inspect_reads(tmp_path, capsys):
+    out = tmp_path / "gen.xml"
+    assert main(["generate", "--n", "2", "--seed", "3", "--out", str(out), "--split", "eval"]) == 0
+    capsys.readouterr()
+    assert read_routes(out) == generate_routes(2, 3, "eval")
+    assert main(["inspect", str(out)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["num_routes"] == 2
+    assert all(int(r["town"].split(":")[1]) >= 1000 for r in d["routes"])
+    assert all(r["num_scenarios"] == len(r["scenarios"]) > 0 for r in d["routes"])
