@@ -1,0 +1,313 @@
+"""The route runner: drives one dense route at 20 Hz with any `Driver`, evaluates the criteria
+(scenarios.criteria), scores the route (scenarios.metrics) and writes a run log.
+
+Drivers follow one small protocol (`Driver`): `reset(world_map, route)` once, then
+`step(world) -> (throttle, steer, brake)` each tick (throttle / brake in [0, 1], steer in
+[-1, 1]); a driver may expose `last_cot` (an object with `final_decision`), which the log keeps.
+Built-in drivers are resolved by name through import strings (`DRIVERS`), so this package
+never imports `expert`: "expert" -> expert.driver:ExpertDriver, "follower" -> FollowerDriver
+(sim.follower.RouteFollower, which ignores lights and stop signs). Any "module:Class" string
+works too.
+
+Tick order (the replay repeats it): `World.reset(seed, route start, route heading)`, each
+scenario's `setup(world, route)`, then per tick: each scenario's `tick(world)`, the driver's
+`step(world)`, `World.step(*control)`, the criteria's `update(world, events)`; the run ends on a
+termination (completed / route_dev / vehicle_blocked / route_timeout) or at `max_s` (max_time).
+
+Run log (`run_log.npz`, numpy savez_compressed; T ticks, T + 1 snapshots: after the reset and
+after every step; N the most actors in any snapshot):
+  meta: JSON str {"schema": "drivecot.runlog/1", "config": WorldConfig as a dict, "seed",
+        "route_id", "town", "driver", "dt", "ticks", "termination"}
+  route_points (M, 2) f8, route_options (M,) i8, route_lanes (M,) i8, route_s (M,) f8,
+  route_heading (M,) f8: the dense route;
+  controls (T, 3) f8 throttle / steer / brake exactly as passed to `World.step`;
+  digests (T + 1,) str: `ActorTable.digest()` of each snapshot;
+  actor_count (T + 1,) i4; actor_id (T + 1, N) i8 (-1 padding); actor_kind (T + 1, N) i1
+  (-1 padding); actor_xy (T + 1, N, 2) f4 m; actor_heading (T + 1, N) f4 rad;
+  actor_speed (T + 1, N) f4 m/s: the compact actor table per snapshot;
+  decisions (T,) str: the driver's CoT final decision name per tick ("" when none).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from scenarios.criteria import MAX_TIME, Criteria, CriteriaConfig, Infraction
+from scenarios.metrics import route_results
+from sim.config import WorldConfig
+from sim.follower import RouteFollower
+from sim.map import Map
+from sim.route import Route
+from sim.world import World
+
+LOG_SCHEMA = "drivecot.runlog/1"
+LOG_NAME = "run_log.npz"
+RESULTS_NAME = "results.json"
+
+
+@runtime_checkable
+class Driver(Protocol):
+    """What the runner drives with. `last_cot` (optional attribute) is the CoT of the last step."""
+
+    def reset(self, world_map: Map, route: Route) -> None: ...
+
+    def step(self, world) -> tuple[float, float, float]: ...
+
+
+class Scenario(Protocol):
+    """What the runner needs of a scenario (scenarios.registry's types follow it)."""
+
+    def setup(self, world, route: Route) -> None: ...
+
+    def tick(self, world) -> None: ...
+
+    @property
+    def timed_out(self) -> bool: ...
+
+
+class FollowerDriver:
+    """sim.follower.RouteFollower as a driver (ignores lights and stop signs)."""
+
+    name = "follower"
+
+    def __init__(self) -> None:
+        self.follower: RouteFollower | None = None
+
+    def reset(self, world_map: Map, route: Route) -> None:
+        self.follower = RouteFollower(route)
+
+    def step(self, world) -> tuple[float, float, float]:
+        assert self.follower is not None, "FollowerDriver.step before reset"
+        return self.follower.drive(world)
+
+
+DRIVERS: dict[str, str] = {"expert": "expert.driver:ExpertDriver",
+                           "follower": "scenarios.runner:FollowerDriver"}
+
+
+def make_driver(name: str) -> Driver:
+    """A driver by built-in name (`DRIVERS`) or "package.module:Class" import string."""
+    target = DRIVERS.get(name, name)
+    if ":" not in target:
+        raise ValueError(f"unknown driver {name!r}; built-in: {sorted(DRIVERS)} "
+                         f"or a 'module:Class' string")
+    mod, attr = target.split(":", 1)
+    cls = getattr(importlib.import_module(mod), attr)
+    driver = cls()
+    if not isinstance(driver, Driver):
+        raise TypeError(f"{target} does not follow the Driver protocol (reset, step)")
+    return driver
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One route run: the results.json object, the infractions, the termination reason, the
+    per-snapshot digests (T + 1) and where the files went (None when not written)."""
+
+    results: dict
+    infractions: tuple[Infraction, ...]
+    termination: str
+    digests: tuple[str, ...]
+    ticks: int
+    log_path: Path | None = None
+    results_path: Path | None = None
+
+
+def config_to_dict(config: WorldConfig) -> dict:
+    """A WorldConfig as plain JSON-able data (nested traffic / ego configs as dicts)."""
+    return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def _tuples(d: dict) -> dict:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def config_from_dict(d: dict) -> WorldConfig:
+    """Inverse of `config_to_dict` (JSON lists back to the tuples the configs hold)."""
+    d = dict(d)
+    for k in ("traffic", "ego"):
+        if isinstance(d.get(k), dict):
+            d[k] = _tuples(d[k])
+    d["map_params"] = _tuples(d.get("map_params", {}))
+    return WorldConfig.from_dict(d)
+
+
+class _Recorder:
+    """Collects the per-snapshot log columns."""
+
+    def __init__(self) -> None:
+        self.digests: list[str] = []
+        self.tables: list[tuple[np.ndarray, ...]] = []
+
+    def snap(self, world) -> None:
+        a = world.actors()
+        self.digests.append(a.digest())
+        self.tables.append((a.id.copy(), a.kind.astype(np.int8), a.xy.astype(np.float32),
+                            a.heading.astype(np.float32), a.speed.astype(np.float32)))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        n = max((len(t[0]) for t in self.tables), default=0)
+        k = len(self.tables)
+        out = {"actor_count": np.array([len(t[0]) for t in self.tables], np.int32),
+               "actor_id": np.full((k, n), -1, np.int64),
+               "actor_kind": np.full((k, n), -1, np.int8),
+               "actor_xy": np.zeros((k, n, 2), np.float32),
+               "actor_heading": np.zeros((k, n), np.float32),
+               "actor_speed": np.zeros((k, n), np.float32)}
+        for i, (ids, kind, xy, head, speed) in enumerate(self.tables):
+            m = len(ids)
+            out["actor_id"][i, :m] = ids
+            out["actor_kind"][i, :m] = kind
+            out["actor_xy"][i, :m] = xy
+            out["actor_heading"][i, :m] = head
+            out["actor_speed"][i, :m] = speed
+        return out
+
+
+def _decision(driver: Driver) -> str:
+    cot = getattr(driver, "last_cot", None)
+    fd = getattr(cot, "final_decision", None) if cot is not None else None
+    if fd is None:
+        return ""
+    return str(getattr(fd, "name", fd)).lower()
+
+
+def write_log(path: Path, meta: dict, route: Route, controls: np.ndarray, rec: _Recorder,
+              decisions: list[str]) -> None:
+    """Write the run log (format in the module docstring)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        path, meta=np.array(json.dumps(meta)),
+        route_points=np.asarray(route.points, np.float64),
+        route_options=np.asarray(route.options, np.int64),
+        route_lanes=np.asarray(route.lanes, np.int64), route_s=np.asarray(route.s, np.float64),
+        route_heading=np.asarray(route.heading, np.float64),
+        controls=controls.reshape(-1, 3), digests=np.array(rec.digests, dtype="<U64"),
+        decisions=np.array(decisions, dtype="<U32"), **rec.arrays())
+
+
+def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int,
+              scenarios: Sequence[Scenario] = (), max_s: float | None = None,
+              criteria_config: CriteriaConfig | None = None, route_id: str = "",
+              town: str = "", out_dir: Path | str | None = None,
+              world: World | None = None, driver_name: str | None = None) -> RunResult:
+    """Run `route` with `driver` from `seed` (tick order in the module docstring).
+
+    max_s: a hard cap on simulated time (s; termination "max_time"), on top of the route
+    timeout of the criteria. out_dir: where `results.json` and `run_log.npz` go (nothing is
+    written when None). world: reuse a World built for `world_config` (its map is cached
+    anyway)."""
+    t_wall = time.perf_counter()
+    world = world or World(world_config)
+    world.reset(seed, np.asarray(route.points[0], float), float(route.heading[0]))
+    for sc in scenarios:
+        sc.setup(world, route)
+    driver.reset(world.map, route)
+    crit = Criteria.build(world, route, scenarios, criteria_config)
+    rec = _Recorder()
+    rec.snap(world)
+    controls: list[tuple[float, float, float]] = []
+    decisions: list[str] = []
+    reason = ""
+    while not reason:
+        if max_s is not None and world.t >= max_s - 1e-9:
+            reason = MAX_TIME
+            break
+        for sc in scenarios:
+            sc.tick(world)
+        throttle, steer, brake = (float(v) for v in driver.step(world))
+        controls.append((throttle, steer, brake))
+        decisions.append(_decision(driver))
+        events = world.step(throttle, steer, brake)
+        rec.snap(world)
+        reason = crit.update(world, events)
+    crit.finish(world)
+    infractions = crit.infractions
+    name = driver_name or getattr(driver, "name", type(driver).__name__)
+    results = route_results(route_id, town, seed, name, infractions, crit.progress.rc_pct,
+                            reason, world.t, time.perf_counter() - t_wall, len(controls),
+                            crit.progress.length_m, crit.progress.driven_m)
+    log_path = results_path = None
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        meta = {"schema": LOG_SCHEMA, "config": config_to_dict(world.config), "seed": int(seed),
+                "route_id": str(route_id), "town": str(town), "driver": name,
+                "dt": world.dt, "ticks": len(controls), "termination": reason}
+        log_path = out / LOG_NAME
+        write_log(log_path, meta, route, np.array(controls, np.float64), rec, decisions)
+        results_path = out / RESULTS_NAME
+        results_path.write_text(json.dumps(results, indent=1))
+    return RunResult(results, tuple(infractions), reason, tuple(rec.digests), len(controls),
+                     log_path, results_path)
+
+
+def _town_config(town: str, vehicles: int, pedestrians: int, weather: str | None
+                 ) -> tuple[WorldConfig, Any]:
+    from scenarios.route_file import town_map  # lazy: written alongside
+
+    m, map_seed, params = town_map(town)
+    name = m if isinstance(m, str) else m.name
+    kw: dict[str, Any] = {"map": name, "map_seed": int(map_seed), "map_params": dict(params or {}),
+                          "vehicles_count": vehicles, "pedestrians_count": pedestrians}
+    if weather:
+        kw["weather"] = weather
+    return WorldConfig(**kw), m
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`drivecot-run --routes FILE --route-id ID --driver expert --out DIR`."""
+    ap = argparse.ArgumentParser(prog="drivecot-run", description="Run one route of a route "
+                                 "file with a driver; write results.json and run_log.npz.")
+    ap.add_argument("--routes", type=Path, required=True, help="Leaderboard-2.0 route XML")
+    ap.add_argument("--route-id", required=True)
+    ap.add_argument("--driver", default="expert",
+                    help=f"one of {sorted(DRIVERS)} or 'module:Class'")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-s", type=float, default=None, help="cap on simulated time (s)")
+    ap.add_argument("--vehicles", type=int, default=30)
+    ap.add_argument("--pedestrians", type=int, default=15)
+    ap.add_argument("--weather", default=None, help="weather preset (default: ClearNoon)")
+    ap.add_argument("--blocked-s", type=float, default=180.0)
+    a = ap.parse_args(argv)
+    from scenarios.route_file import dense_route, read_routes  # lazy: written alongside
+
+    specs = read_routes(a.routes)
+    spec = next((s for s in specs if str(s.id) == str(a.route_id)), None)
+    if spec is None:
+        ap.error(f"route id {a.route_id!r} not in {a.routes} (ids: {[s.id for s in specs]})")
+    try:
+        config, _ = _town_config(spec.town, a.vehicles, a.pedestrians, a.weather)
+    except (KeyError, ValueError) as e:
+        print(f"drivecot-run: town {spec.town!r}: {e}", file=sys.stderr)
+        return 2
+    world = World(config)
+    route = dense_route(spec, world.map)
+    n_sc = len(getattr(spec, "scenarios", ()) or ())
+    if n_sc:
+        print(f"drivecot-run: note: {n_sc} scenario(s) of the route are not instantiated by "
+              "this runner yet", file=sys.stderr)
+    res = run_route(config, route, make_driver(a.driver), a.seed, max_s=a.max_s,
+                    criteria_config=CriteriaConfig(blocked_s=a.blocked_s),
+                    route_id=str(spec.id), town=str(spec.town), out_dir=a.out, world=world,
+                    driver_name=a.driver)
+    print(json.dumps({"route_id": res.results["route_id"], **res.results["scores"],
+                      "termination": res.termination, "ticks": res.ticks,
+                      "results": str(res.results_path), "log": str(res.log_path)}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
