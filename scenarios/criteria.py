@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -170,8 +170,9 @@ class Criterion:
 class CollisionCriterion(Criterion):
     """Collisions of the ego with pedestrians, vehicles and static things (merged)."""
 
-    KIND_OF = {ActorKind.PEDESTRIAN: COLLISION_PEDESTRIAN, ActorKind.VEHICLE: COLLISION_VEHICLE,
-               ActorKind.BICYCLE: COLLISION_VEHICLE, ActorKind.STATIC: COLLISION_LAYOUT}
+    KIND_OF: ClassVar[dict[ActorKind, str]] = {
+        ActorKind.PEDESTRIAN: COLLISION_PEDESTRIAN, ActorKind.VEHICLE: COLLISION_VEHICLE,
+        ActorKind.BICYCLE: COLLISION_VEHICLE, ActorKind.STATIC: COLLISION_LAYOUT}
 
     def __init__(self, cfg: CriteriaConfig):
         super().__init__()
