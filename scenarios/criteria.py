@@ -223,6 +223,9 @@ class RedLightCriterion(Criterion):
             _, h = lt.pose(np.array([x.lane_id]), np.array([x.stop_s]))
             head.append(float(h[0]))
         self.dir = np.stack([np.cos(head), np.sin(head)], axis=1).reshape(n, 2)
+        self.mid = (self.a + self.b) / 2
+        # a tick moves the front well under 5 m: only lines that close to it are tested
+        self.reach2 = (np.hypot(*(self.b - self.a).T) / 2 + 5.0) ** 2
         self.prev = self._front(world)
 
     def _front(self, world) -> np.ndarray:
@@ -233,14 +236,13 @@ class RedLightCriterion(Criterion):
     def update(self, world, events: Sequence) -> None:
         front = self._front(world)
         prev, self.prev = self.prev, front
-        if len(self.a) == 0:
+        near = np.flatnonzero(((self.mid - front) ** 2).sum(axis=1) <= self.reach2)
+        if len(near) == 0:
             return
-        hit = segments_intersect(prev[None], front[None], self.a, self.b)[0]
-        if not hit.any():
-            return
-        forward = self.dir @ (front - prev) > 0
-        red = np.asarray(world.light_state) == LightState.RED
-        for lid in np.flatnonzero(hit & forward & red):
+        hit = segments_intersect(prev[None], front[None], self.a[near], self.b[near])[0]
+        forward = self.dir[near] @ (front - prev) > 0
+        red = np.asarray(world.light_state)[near] == LightState.RED
+        for lid in near[hit & forward & red]:
             self.infractions.append(Infraction(
                 RED_LIGHT, float(world.t), _ego_xy(world), (),
                 f"crossed the stop line of light {int(lid)} on red"))
@@ -262,6 +264,9 @@ class StopSignCriterion(Criterion):
         self.lane = np.array([s.lane_id for s in m.stop_signs], np.int64)
         self.ego_len = world.config.ego.length_m
         self.ego_w = world.config.ego.width_m
+        # bounding-circle prefilter: trigger half diagonal + the extended ego's half diagonal
+        ego_half = np.hypot(self.ego_len + cfg.stop_box_ahead_m, self.ego_w) / 2
+        self.reach2 = (np.hypot(self.length, self.width) / 2 + ego_half + 0.5) ** 2
         self.inside = np.zeros(n, bool)
         self.armed = np.zeros(n, bool)  # inside while on the sign's lane
         self.stopped = np.zeros(n, bool)
@@ -272,13 +277,20 @@ class StopSignCriterion(Criterion):
         ahead = self.cfg.stop_box_ahead_m
         c = np.array([e.x, e.y]) + ahead / 2 * np.array([math.cos(e.heading),
                                                           math.sin(e.heading)])
-        return boxes_overlap(c[None], np.float64(e.heading), self.ego_len + ahead, self.ego_w,
-                             self.center, self.yaw, self.length, self.width)
+        out = np.zeros(len(self.lane), bool)
+        near = np.flatnonzero(((self.center - c) ** 2).sum(axis=1) <= self.reach2)
+        if len(near):
+            out[near] = boxes_overlap(c[None], np.float64(e.heading), self.ego_len + ahead,
+                                      self.ego_w, self.center[near], self.yaw[near],
+                                      self.length[near], self.width[near])
+        return out
 
     def update(self, world, events: Sequence) -> None:
         if len(self.lane) == 0:
             return
         now = self.zone(world)
+        if not (now.any() or self.inside.any()):
+            return
         self.armed |= now & (self.lane == world.ego_lane)
         self.stopped |= now & (world.ego.speed < self.cfg.stop_speed_mps)
         left = self.inside & ~now

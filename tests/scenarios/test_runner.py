@@ -123,3 +123,33 @@ def test_scenarios_package_does_not_import_expert():
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             assert not any(n.split(".")[0] == "expert" for n in names), path
+
+
+def test_drivecot_run_cli_with_a_stand_in_route_file(tmp_path, monkeypatch):
+    """drivecot-run end to end; scenarios.route_file is replaced by a minimal stand-in."""
+    import sys
+    import types
+
+    from scenarios.runner import main as run_main
+
+    route = short_route("urban", 1, 80.0)
+    spec = types.SimpleNamespace(id="7", town="urban:0", waypoints=np.c_[route.points[[0, -1]],
+                                                                          np.zeros(2)],
+                                 weathers=(), scenarios=())
+    fake = types.ModuleType("scenarios.route_file")
+    fake.read_routes = lambda path: [spec]
+    fake.town_map = lambda town: ("urban", 0, {})
+    fake.dense_route = lambda s, world_map: route
+    monkeypatch.setitem(sys.modules, "scenarios.route_file", fake)
+    (tmp_path / "routes.xml").write_text("<routes/>")
+    rc = run_main(["--routes", str(tmp_path / "routes.xml"), "--route-id", "7", "--driver",
+                   "follower", "--out", str(tmp_path / "out"), "--vehicles", "0",
+                   "--pedestrians", "0"])
+    assert rc == 0
+    d = json.loads((tmp_path / "out" / "results.json").read_text())
+    validate_results(d)
+    assert d["route_id"] == "7" and d["town"] == "urban:0" and d["termination"] == "completed"
+    assert (tmp_path / "out" / "run_log.npz").exists()
+    with pytest.raises(SystemExit):
+        run_main(["--routes", str(tmp_path / "routes.xml"), "--route-id", "8", "--out",
+                  str(tmp_path / "out")])
