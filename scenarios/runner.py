@@ -17,7 +17,8 @@ termination (completed / route_dev / vehicle_blocked / route_timeout) or at `max
 Run log (`run_log.npz`, numpy savez_compressed; T ticks, T + 1 snapshots: after the reset and
 after every step; N the most actors in any snapshot):
   meta: JSON str {"schema": "drivecot.runlog/1", "config": WorldConfig as a dict, "seed",
-        "route_id", "town", "driver", "dt", "ticks", "termination"}
+        "route_id", "town", "driver", "dt", "ticks", "termination", "scenarios": [names]
+        of the scenario objects (a replay needs the same objects again)}
   route_points (M, 2) f8, route_options (M,) i8, route_lanes (M,) i8, route_s (M,) f8,
   route_heading (M,) f8: the dense route;
   controls (T, 3) f8 throttle / steer / brake exactly as passed to `World.step`;
@@ -244,7 +245,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         out.mkdir(parents=True, exist_ok=True)
         meta = {"schema": LOG_SCHEMA, "config": config_to_dict(world.config), "seed": int(seed),
                 "route_id": str(route_id), "town": str(town), "driver": name,
-                "dt": world.dt, "ticks": len(controls), "termination": reason}
+                "dt": world.dt, "ticks": len(controls), "termination": reason,
+                "scenarios": [str(getattr(sc, "name", type(sc).__name__)) for sc in scenarios]}
         log_path = out / LOG_NAME
         write_log(log_path, meta, route, np.array(controls, np.float64), rec, decisions)
         results_path = out / RESULTS_NAME
