@@ -39,6 +39,7 @@ _ACTOR = {ActorKind.VEHICLE: CollisionActor.VEHICLE,
 
 
 MOVING_MPS = 0.5
+FOLLOWER_LATERAL_M = 1.5  # an actor behind within this of the ego's axis follows in its lane
 
 
 class Expert:
@@ -193,9 +194,13 @@ class Expert:
         rel = table.xy[1:] - e.xy
         c, s = math.cos(e.heading), math.sin(e.heading)
         ahead_x = rel[:, 0] * c + rel[:, 1] * s
+        side_y = -rel[:, 0] * s + rel[:, 1] * c
         near = np.hypot(rel[:, 0], rel[:, 1]) < cfg.forecast_radius_m
         same_dir = np.cos(table.heading[1:] - e.heading) > math.cos(math.radians(45))
-        behind = (ahead_x < 0) & same_dir & (table.kind[1:] != ActorKind.PEDESTRIAN)
+        # followers in the ego's own lane are theirs to watch; traffic behind in other lanes
+        # stays in the forecast (the ego may be merging or changing into their lane)
+        behind = (ahead_x < 0) & same_dir & (np.abs(side_y) < FOLLOWER_LATERAL_M) & (
+            table.kind[1:] != ActorKind.PEDESTRIAN)
         rows = 1 + np.flatnonzero(near & ~behind)
         if len(rows) == 0:
             self.streak = {}
