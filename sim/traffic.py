@@ -265,6 +265,41 @@ class Traffic:
         self._update_pose()
         return ids
 
+    def place(self, path: list[int], s: float, v: float, v_des: float | None = None,
+              kind: ActorKind = ActorKind.VEHICLE, role: int = 0, length: float = 4.6,
+              width: float = 1.9, d: float = 0.0, granted: bool = False) -> int:
+        """Add one actor on lane `path[0]` at centre arc length `s` (m), speed `v` (m/s), with
+        the next lanes fixed to `path[1:]` (up to K lanes; the rest is filled at random).
+
+        v_des: desired speed (m/s, default the lane's limit); role: 0 background, 1 scenario
+        actor, 2 emergency, 3 truck (roles 1 and 2 are never despawned by `maintain`);
+        length / width (m; cyclists are always 1.8 x 0.7); d: initial lateral offset (m, right
+        positive) that the actor slides out of at `lat_speed_mps` as in a lane change (a
+        cut-in); granted: passage through the junction ahead is already given, so the actor
+        ignores its light or stop sign there (a red-light runner). Returns its id.
+        """
+        lane = int(path[0])
+        if v_des is None:
+            v_des = float(self.lt.speed_limit[lane])
+        row = np.full(K, self.pad, np.int64)
+        row[: min(K, len(path))] = path[:K]
+        if kind == ActorKind.BICYCLE:
+            length, width = 1.8, 0.7
+        aid = self.ids.take(1)
+        one = np.ones(1)
+        cols = dict(id=aid, kind=np.array([int(kind)]), role=np.array([int(role)]),
+                    lane=np.array([lane]), s=one * s, d=one * d, v=one * v, acc=np.zeros(1),
+                    v_des=one * v_des, length=one * length, width=one * width,
+                    height=one * (1.7 if kind == ActorKind.BICYCLE else 1.5), path=row[None],
+                    granted=np.array([bool(granted)]), stopped=np.zeros(1, bool),
+                    wait_since=np.full(1, np.inf), lc_from=-np.ones(1, np.int64),
+                    half=one * length / 2, half_w_margin=one * (width / 2 + 0.4),
+                    z=np.zeros(1, complex), unit_conj=np.ones(1, complex), heading=np.zeros(1))
+        self._extend(cols["path"][0], int(kind))
+        self._append(cols)
+        self._update_pose()
+        return int(aid[0])
+
     def maintain(self, center: np.ndarray, count: int, radius_m: float, min_dist_m: float,
                  occupants: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Despawn actors (role 0 or 3) beyond `radius_m` of `center`; spawn up to `count`."""

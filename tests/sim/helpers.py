@@ -6,7 +6,7 @@ import numpy as np
 
 from sim.config import WorldConfig
 from sim.map import Map
-from sim.traffic import K, Traffic
+from sim.traffic import Traffic
 from sim.types import ActorKind, JunctionControl, LaneKind, RoadOption
 from sim.world import World
 
@@ -26,30 +26,8 @@ def quiet_world(map_name: str = "urban", seed: int = 0, vehicles: int = 0, pedes
 
 def place(tr: Traffic, path: list[int], s: float, v: float, v_des: float | None = None,
           kind: ActorKind = ActorKind.VEHICLE, length: float = 4.6, width: float = 1.9) -> int:
-    """Add one actor on `path[0]` at centre arc length `s` (m), speed `v` (m/s), with the next
-    lanes fixed to `path[1:]` (up to K lanes; the rest is filled at random). Returns its id."""
-    lt = tr.lt
-    lane = path[0]
-    if v_des is None:
-        v_des = float(lt.speed_limit[lane])
-    row = np.full(K, tr.pad, np.int64)
-    row[: min(K, len(path))] = path[:K]
-    bike = kind == ActorKind.BICYCLE
-    if bike:
-        length, width = 1.8, 0.7
-    aid = tr.ids.take(1)
-    one = np.ones(1)
-    cols = dict(id=aid, kind=np.array([int(kind)]), role=np.zeros(1, np.int64),
-                lane=np.array([lane]), s=one * s, d=np.zeros(1), v=one * v, acc=np.zeros(1),
-                v_des=one * v_des, length=one * length, width=one * width, height=one * 1.5,
-                path=row[None], granted=np.zeros(1, bool), stopped=np.zeros(1, bool),
-                wait_since=np.full(1, np.inf), lc_from=-np.ones(1, np.int64),
-                half=one * length / 2, half_w_margin=one * (width / 2 + 0.4),
-                z=np.zeros(1, complex), unit_conj=np.ones(1, complex), heading=np.zeros(1))
-    tr._extend(cols["path"][0], int(kind))
-    tr._append(cols)
-    tr._update_pose()
-    return int(aid[0])
+    """Add one actor on `path[0]` at arc length `s` (m), speed `v` (m/s): `Traffic.place`."""
+    return tr.place(path, s, v, v_des=v_des, kind=kind, length=length, width=width)
 
 
 def clear(w: World) -> None:
