@@ -72,15 +72,16 @@ def standing(world, kind: ActorKind, xy: np.ndarray, heading: float,
     return world.scripted.add(kind, xy, ahead, 0.0, world.t, size or (1.0, 1.0, 1.6))
 
 
-def side_lane(lt, lane: int, side: str, kinds: tuple[int, ...] = (LaneKind.DRIVING,)) -> int:
+def side_lane(world_map, lane: int, side: str, kinds: tuple[int, ...] = (LaneKind.DRIVING,)
+              ) -> int:
     """The nearest same-direction lane on `side` ('left' / 'right') of `lane` whose kind is in
-    `kinds` (walking over lanes of other kinds), -1 when none."""
-    nb = lt.left if side == "left" else lt.right
-    cur = int(nb[lane])
-    while cur >= 0:
-        if lt.kind[cur] in kinds:
-            return cur
-        cur = int(nb[cur])
+    `kinds` (walking over lanes of other kinds, by the road's lane groups), -1 when none."""
+    lt = world_map.lanes
+    for group in world_map.roads[int(lt.road[lane])].groups:
+        if lane in group:
+            k = group.index(lane)
+            others = group[k + 1:] if side == "right" else group[:k][::-1]
+            return next((int(x) for x in others if lt.kind[x] in kinds), -1)
     return -1
 
 

@@ -102,7 +102,7 @@ class ParkingCrossingPedestrian(_StepOut):
 
     def edge_m(self, world, lane: int, s: float) -> float:
         lt = world.map.lanes
-        park = side_lane(lt, lane, self.p("direction"), (LaneKind.PARKING,))
+        park = side_lane(world.map, lane, self.p("direction"), (LaneKind.PARKING,))
         if park >= 0:
             return abs(lane_offset(lt, lane, s, park))
         return float(lt.width[lane]) / 2 + 1.2

@@ -216,7 +216,7 @@ class _LaneFlow(_Flows):
             k = i0 + int(change[-1]) + 1
             targets.append((int(self.route.lanes[k]), float(self.route.s[k])))
         else:
-            left = side_lane(lt, self.trigger_lane, "left")
+            left = side_lane(world.map, self.trigger_lane, "left")
             if left < 0:
                 raise ValueError(f"scenario {self.name!r} ({self.TYPE}): no lane to merge "
                                  "into after the trigger point")
@@ -224,10 +224,10 @@ class _LaneFlow(_Flows):
         if self.all_lanes:
             lane, s = targets[0]
             for side in ("left", "right"):
-                nb = side_lane(lt, lane, side)
+                nb = side_lane(world.map, lane, side)
                 while nb >= 0:
                     targets.append((nb, s))
-                    nb = side_lane(lt, nb, side)
+                    nb = side_lane(world.map, nb, side)
         out = []
         for lane, s in targets:
             path, s0 = upstream(lt, lane, s, float(self.p("source_distance")))

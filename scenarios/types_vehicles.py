@@ -40,7 +40,7 @@ class ParkingExit(Scenario):
 
     def _parking(self, world) -> tuple[int, float]:
         lt = world.map.lanes
-        lane = side_lane(lt, self.trigger_lane, self.p("direction"), (LaneKind.PARKING,))
+        lane = side_lane(world.map, self.trigger_lane, self.p("direction"), (LaneKind.PARKING,))
         if lane < 0:
             raise ValueError(f"scenario {self.name!r} (ParkingExit): no parking lane on the "
                              f"{self.p('direction')} of lane {self.trigger_lane}")
@@ -111,7 +111,7 @@ class ParkingCutIn(_CutIn):
     def spawn(self, world) -> None:
         lt = world.map.lanes
         self.cut_arc = self.trigger_arc + float(self.p("distance"))
-        self.park_lane = side_lane(lt, self.trigger_lane, self.p("direction"),
+        self.park_lane = side_lane(world.map, self.trigger_lane, self.p("direction"),
                                    (LaneKind.PARKING, LaneKind.DRIVING))
         self.parked: dict[str, int] = {}
         for key, dist in (("blocker", self.p("blocker_distance")), ("car", self.p("distance"))):
@@ -144,7 +144,7 @@ class StaticCutIn(_CutIn):
     def spawn(self, world) -> None:
         lt = world.map.lanes
         self.cut_arc = self.trigger_arc + float(self.p("distance"))
-        self.side = side_lane(lt, self.trigger_lane, self.p("direction"),
+        self.side = side_lane(world.map, self.trigger_lane, self.p("direction"),
                               (LaneKind.DRIVING, LaneKind.PARKING))
         self.parked: dict[str, int] = {}
         for k in range(int(self.p("queue")) + 1):
@@ -177,7 +177,7 @@ class HighwayCutIn(_CutIn):
     def start(self, world) -> None:
         lt = world.map.lanes
         self.cut_arc = self.ego_arc + float(self.p("ahead_m"))
-        side = side_lane(lt, self.trigger_lane, self.p("direction"))
+        side = side_lane(world.map, self.trigger_lane, self.p("direction"))
         v = float(self.p("speed_ratio")) * max(world.ego.speed, 5.0)
         self.cut(world, side, v, v)
 

@@ -1,0 +1,307 @@
+"""Tests for the scenario registry and the scenario types, each alone on a short route in a quiet
+world (no background traffic), the ego driven by the plain route follower."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from scenarios.registry import (
+    SCENARIOS,
+    Scenario,
+    load_types,
+    make_scenario,
+    recording_windows,
+    register,
+)
+from scenarios.toolkit import row_of
+from sim.follower import FollowerConfig, RouteFollower
+from sim.route import Route, planner_for
+from sim.types import JunctionControl, LaneKind, LightState, RoadOption
+from sim.world import World
+from tests.sim.helpers import quiet_world
+
+LB2_TYPES = [
+    "ParkingExit", "ParkingCutIn", "StaticCutIn", "HighwayCutIn", "HardBreakRoute",
+    "ControlLoss", "DynamicObjectCrossing", "ParkingCrossingPedestrian", "PedestrianCrossing",
+    "VehicleTurningRoute", "VehicleTurningRoutePedestrian", "OppositeVehicleRunningRedLight",
+    "OppositeVehicleTakingPriority", "BlockedIntersection", "PriorityAtJunction",
+    "SignalizedJunctionLeftTurn", "NonSignalizedJunctionLeftTurn",
+    "SignalizedJunctionRightTurn", "NonSignalizedJunctionRightTurn", "CrossingBicycleFlow",
+    "EnterActorFlow", "EnterActorFlowV2", "MergerIntoSlowTraffic", "MergerIntoSlowTrafficV2",
+    "HighwayExit", "InterurbanActorFlow", "InterurbanAdvancedActorFlow", "InvadingTurn",
+    "YieldToEmergencyVehicle",
+]
+
+
+# ---- scene helpers ----------------------------------------------------------------------------
+def straight_route(w: World) -> Route:
+    """A route from the start of a driving lane with a parking lane on its right, straight
+    through the junction at its end and 60 m on (about 170 m)."""
+    m, lt = w.map, w.map.lanes
+    for road in m.roads:
+        for group in road.groups:
+            lane = group[0]
+            if lt.kind[lane] != LaneKind.DRIVING or LaneKind.PARKING not in lt.kind[list(group)]:
+                continue
+            conn = [c for c in lt.successors[lane] if c >= 0 and lt.turn[c] == RoadOption.STRAIGHT]
+            if not conn:
+                continue
+            ex = int(lt.successors[conn[0], 0])
+            if lt.length[ex] < 65:
+                continue
+            return planner_for(m).plan_lanes((int(lane), 2.0), (ex, 60.0))
+    raise AssertionError("no lane with a parking lane beside it")
+
+
+def turn_route(w: World, control: JunctionControl, turn: RoadOption, approach_m: float = 45.0
+               ) -> tuple[Route, int]:
+    """A route entering a junction of `control` and making `turn`; returns it and the
+    connector."""
+    m, lt = w.map, w.map.lanes
+    for j in m.junctions:
+        if j.control != control:
+            continue
+        for c in j.connectors:
+            if lt.kind[c] != LaneKind.DRIVING or lt.turn[c] != turn:
+                continue
+            e, x = int(lt.predecessors[c, 0]), int(lt.successors[c, 0])
+            if lt.length[e] < approach_m + 5 or lt.length[x] < 35:
+                continue
+            r = planner_for(m).plan_lanes((e, float(lt.length[e]) - approach_m), (x, 30.0))
+            return r, int(c)
+    raise AssertionError(f"no {control.name} junction with a {turn.name} turn")
+
+
+def trigger_at(route: Route, i: int = 5) -> tuple[float, float, float]:
+    return float(route.points[i, 0]), float(route.points[i, 1]), float(route.heading[i])
+
+
+def run(w: World, sc: Scenario, route: Route, steps: int, drive: bool = True,
+        check: Callable[[World, int], None] | None = None, cruise: float = 10.0,
+        ego_speed: float = 0.0) -> None:
+    """Reset the ego at the route start (or the scenario's start pose), set up, then step."""
+    pose = sc.start_pose(w, route)
+    xy, h = pose if pose is not None else (route.points[0], float(route.heading[0]))
+    w.reset(0, xy, h, ego_speed)
+    sc.setup(w, route)
+    f = RouteFollower(route, FollowerConfig(cruise_mps=cruise, keep_gap_m=4.0))
+    for k in range(steps):
+        thr, st, br = f.drive(w) if drive else (0.0, 0.0, 1.0)
+        w.step(thr, st, br)
+        sc.tick(w)
+        if check is not None:
+            check(w, k)
+
+
+@pytest.fixture(scope="module")
+def urban() -> World:
+    return quiet_world("urban")
+
+
+@pytest.fixture(scope="module")
+def highway() -> World:
+    return quiet_world("highway")
+
+
+# ---- registry ---------------------------------------------------------------------------------
+def test_all_29_types_registered_once() -> None:
+    types = load_types()
+    assert sorted(types) == sorted(LB2_TYPES)
+    assert len(LB2_TYPES) == len(set(LB2_TYPES)) == 29
+    for name, cls in types.items():
+        assert cls.TYPE == name and cls.__doc__
+
+
+def test_duplicate_registration_raises() -> None:
+    load_types()
+    with pytest.raises(ValueError, match="HardBreakRoute"):
+        register("HardBreakRoute")(type("Again", (Scenario,), {}))
+    assert SCENARIOS["HardBreakRoute"].__name__ == "HardBreakRoute"
+
+
+def test_unknown_param_rejected_by_name_and_defaults_applied() -> None:
+    with pytest.raises(ValueError, match="'bogus_param'"):
+        make_scenario("StaticCutIn", "s1", (0, 0, 0), {"bogus_param": 1})
+    with pytest.raises(ValueError, match="NoSuchType"):
+        make_scenario("NoSuchType", "s1", (0, 0, 0))
+    sc = make_scenario("StaticCutIn", "s1", (0, 0, 0), {"direction": "left"})
+    assert sc.params["distance"] == 100.0 and sc.params["direction"] == "left"
+    d = {n: SCENARIOS[n].defaults() for n in LB2_TYPES}
+    assert d["ParkingExit"]["front_vehicle_distance"] == 20.0
+    assert d["ParkingExit"]["behind_vehicle_distance"] == 10.0
+    assert d["ParkingExit"]["flow_distance"] == 25.0
+    assert d["HighwayCutIn"]["speed_ratio"] == 0.8
+    assert d["DynamicObjectCrossing"]["distance"] == 12.0
+    assert d["DynamicObjectCrossing"]["speed"] == 2.0
+    assert d["PedestrianCrossing"]["count"] == 3
+    assert tuple(d["PedestrianCrossing"]["speed"]) == (1.3, 2.0)
+    assert d["OppositeVehicleRunningRedLight"]["speed"] == pytest.approx(60 / 3.6)
+    assert d["BlockedIntersection"]["blocker_distance"] == 5.0
+    for n in ("SignalizedJunctionLeftTurn", "NonSignalizedJunctionRightTurn"):
+        assert d[n]["flow_speed"] == 20.0 and tuple(d[n]["source_dist_interval"]) == (25, 50)
+        assert d[n]["timeout_s"] == 240.0
+    assert d["CrossingBicycleFlow"]["flow_speed"] == 10.0
+    assert tuple(d["EnterActorFlow"]["source_dist_interval"]) == (20, 50)
+    assert d["InvadingTurn"]["offset"] == 0.25
+    assert d["YieldToEmergencyVehicle"]["distance"] == 140.0
+    assert d["ControlLoss"]["throttle_noise"] == 0.03
+    assert d["ControlLoss"]["steer_noise"] == 0.055
+    assert "timeout_s" not in d["DynamicObjectCrossing"]
+
+
+def test_recording_windows() -> None:
+    assert recording_windows([30.0, 5.0, 40.0], 55.0) == [(5.0, 25.0), (30.0, 40.0),
+                                                         (40.0, 55.0)]
+    assert recording_windows([], 10.0) == []
+
+
+# ---- behaviours -------------------------------------------------------------------------------
+def test_trigger_starts_within_5m(urban: World) -> None:
+    route = straight_route(urban)
+    sc = make_scenario("HardBreakRoute", "h", trigger_at(route, 40))
+    seen: list[float] = []
+
+    def check(w: World, k: int) -> None:
+        if sc.triggered and not seen:
+            seen.append(sc.ego_arc)
+
+    run(urban, sc, route, 200, check=check)
+    assert seen and 35.0 - 1.0 <= seen[0] <= 40.0
+
+
+def test_hard_brake_lead_stops(urban: World) -> None:
+    route = straight_route(urban)
+    sc = make_scenario("HardBreakRoute", "h", trigger_at(route, 3), {"stop_duration_s": 3.0})
+    speeds: list[float] = []
+    run(urban, sc, route, 120, check=lambda w, k: speeds.append(
+        float(w.traffic.v[row_of(w.traffic, sc.lead)])))
+    assert max(speeds[:30]) > 8.0 and min(speeds) == 0.0
+    assert all(v == 0.0 for v in speeds[-40:])
+
+
+def test_cut_in_enters_ego_lane_ahead(urban: World) -> None:
+    route = straight_route(urban)
+    sc = make_scenario("ParkingCutIn", "p", trigger_at(route, 3), {"distance": 40.0,
+                                                                   "blocker_distance": 33.0})
+    done: list[float] = []
+
+    def check(w: World, k: int) -> None:
+        tr = w.traffic
+        if sc.cut_id >= 0 and not done:
+            r = row_of(tr, sc.cut_id)
+            if tr.lane[r] == w.ego_lane and abs(tr.d[r]) < 0.3 and tr.s[r] > w.ego_s:
+                done.append(w.t - sc.cut_t)
+
+    run(urban, sc, route, 240, check=check)
+    assert done and done[0] <= sc.cut_window_s
+
+
+def test_pedestrian_steps_out_into_ego_lane(urban: World) -> None:
+    route = straight_route(urban)
+    sc = make_scenario("DynamicObjectCrossing", "d", trigger_at(route, 3))
+    reached: list[bool] = []
+
+    def check(w: World, k: int) -> None:
+        if sc.walker >= 0:
+            wk = w.walkers
+            xy = wk.xy[np.flatnonzero(wk.id == sc.walker)[0]]
+            lane, _s, d = w.map.project(xy, float(route.heading[0]))
+            reached.append(lane == sc.cross_lane and abs(d) < 1.0)
+
+    run(urban, sc, route, 100, drive=False, check=check)
+    assert any(reached)
+
+
+def test_red_light_runner_crosses_on_red(urban: World) -> None:
+    route, _c = turn_route(urban, JunctionControl.SIGNALIZED, RoadOption.STRAIGHT)
+    sc = make_scenario("OppositeVehicleRunningRedLight", "r", trigger_at(route, 2))
+    on_red: list[bool] = []
+
+    def check(w: World, k: int) -> None:
+        tr = w.traffic
+        r = row_of(tr, sc.runner) if sc.runner >= 0 else -1
+        if r >= 0 and tr.lane[r] == sc.cross:
+            lt = w.map.lanes
+            light = lt.light[lt.predecessors[sc.cross, 0]]
+            on_red.append(int(w.light_state[light]) == LightState.RED)
+
+    run(urban, sc, route, 160, drive=False, check=check)
+    assert on_red and all(on_red)
+    assert int(urban.traffic.role[row_of(urban.traffic, sc.runner)]) == 2 or sc.runner not in \
+        urban.traffic.id
+
+
+def test_blocked_intersection_car_5m_past_turn(urban: World) -> None:
+    route, conn = turn_route(urban, JunctionControl.PRIORITY, RoadOption.RIGHT)
+    sc = make_scenario("BlockedIntersection", "b", trigger_at(route))
+    run(urban, sc, route, 5, drive=False)
+    lt = urban.map.lanes
+    ex = int(lt.successors[conn, 0])
+    xy = urban.scripted.xy[np.flatnonzero(urban.scripted.id == sc.blocker)[0]]
+    lane, s, d = urban.map.project(xy)
+    assert lane == ex and s == pytest.approx(5.0, abs=0.3) and abs(d) < 0.2
+
+
+@pytest.mark.parametrize("name", ["NonSignalizedJunctionLeftTurn",
+                                  "SignalizedJunctionRightTurn", "CrossingBicycleFlow"])
+def test_junction_flows_gaps_within_interval(urban: World, name: str) -> None:
+    turn = RoadOption.RIGHT if "Right" in name or "Bicycle" in name else RoadOption.LEFT
+    ctrl = JunctionControl.SIGNALIZED if name.startswith("Signalized") or "Bicycle" in name \
+        else JunctionControl.PRIORITY
+    route, _c = turn_route(urban, ctrl, turn)
+    sc = make_scenario(name, "f", trigger_at(route, 2))
+    run(urban, sc, route, 300, drive=False)
+    lo, hi = sc.p("source_dist_interval")
+    f = sc.flows[0]
+    assert len(f.spawned) >= 3
+    step = f.speed * urban.dt + 0.5
+    for _aid, _t, gap in f.spawned[1:]:
+        assert lo <= gap <= hi + step
+    assert sc.timed_out is False
+
+
+def test_emergency_vehicle_approaches_from_behind(highway: World) -> None:
+    lt = highway.map.lanes
+    lane = int(np.argmax(np.where(lt.junction < 0, lt.length, 0)))
+    route = planner_for(highway.map).plan_lanes((lane, 200.0), (lane, 600.0))
+    sc = make_scenario("YieldToEmergencyVehicle", "y", trigger_at(route, 2))
+    gaps: list[float] = []
+
+    def check(w: World, k: int) -> None:
+        tr = w.traffic
+        r = row_of(tr, sc.ev) if hasattr(sc, "ev") else -1
+        if r >= 0:
+            rel = w.ego.xy - tr.xy[r]
+            h = tr.heading[r]
+            gaps.append(float(rel[0] * np.cos(h) + rel[1] * np.sin(h)))
+
+    run(highway, sc, route, 200, check=check, cruise=10.0)
+    assert gaps[0] > 120.0 and gaps[-1] < gaps[0] - 50.0 and gaps[-1] > 0
+    assert int(highway.traffic.role[row_of(highway.traffic, sc.ev)]) == 2
+
+
+def test_control_loss_noise_within_bounds(urban: World) -> None:
+    route = straight_route(urban)
+    sc = make_scenario("ControlLoss", "c", trigger_at(route, 3))
+    rng = np.random.default_rng(0)
+    noise: list[tuple[float, float]] = []
+    run(urban, sc, route, 160, check=lambda w, k: noise.append(sc.control_noise(rng)))
+    arr = np.array(noise)
+    assert np.abs(arr[:, 0]).max() <= 0.03 + 1e-12 and np.abs(arr[:, 1]).max() <= 0.055 + 1e-12
+    assert (np.abs(arr[:, 1]) > 0).sum() > 5 and (arr == 0).all(axis=1).sum() > 5
+
+
+def test_parking_exit_start_pose_between_parked_cars(urban: World) -> None:
+    route = straight_route(urban)
+    sc = make_scenario("ParkingExit", "p", trigger_at(route, 15))
+    run(urban, sc, route, 60, drive=False)
+    lt = urban.map.lanes
+    lane, s, _d = urban.map.project(urban.ego.xy, urban.ego.heading, kinds=(LaneKind.PARKING,))
+    assert lt.kind[lane] == LaneKind.PARKING
+    cars = [urban.scripted.xy[np.flatnonzero(urban.scripted.id == a)[0]] for a in sc.actors]
+    dist = sorted(np.hypot(*(c - urban.ego.xy)) for c in cars)
+    assert dist == pytest.approx([10.0, 20.0], abs=0.5)
+    assert sc.triggered and len(sc.flow.spawned) >= 1
