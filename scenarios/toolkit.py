@@ -53,6 +53,16 @@ def upstream(lt, lane: int, s: float, back_m: float) -> tuple[list[int], float]:
     return path, s
 
 
+def approach(lt, lane: int, s: float, back_m: float, then: list[int]) -> tuple[list[int], float]:
+    """A start `back_m` m before (lane, s m) whose path (at most traffic's K = 3 lanes) runs
+    through `lane` and on over `then`; starts nearer when the path would be longer."""
+    path, s0 = upstream(lt, lane, s, back_m)
+    full = path + [int(x) for x in then]
+    if len(full) > 3:
+        full, s0 = full[len(full) - 3:], 0.0
+    return full, s0
+
+
 def place_on_route(world, route: Route, i: int, v: float, v_des: float | None = None,
                    role: int = 1, d: float = 0.0, kind: ActorKind = ActorKind.VEHICLE) -> int:
     """A traffic actor on the route's lane at route point `i`, following the route."""

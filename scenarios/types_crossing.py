@@ -9,6 +9,7 @@ import numpy as np
 
 from scenarios.registry import Scenario, register
 from scenarios.toolkit import (
+    approach,
     crossing_connector,
     entry_of,
     exit_of,
@@ -17,7 +18,6 @@ from scenarios.toolkit import (
     next_connector,
     side_lane,
     standing,
-    upstream,
 )
 from sim.types import ActorKind, JunctionControl, LaneKind, LightState, RoadOption
 
@@ -245,9 +245,8 @@ class _Runner(Scenario):
         t_arrive = ego_left / max(world.ego.speed, 5.0)
         hold = float(lt.hold_s[entry]) if not np.isnan(lt.hold_s[entry]) else float(
             lt.length[entry])
-        path, s = upstream(lt, entry, hold, v * t_arrive)
-        path += [self.cross, exit_of(lt, self.cross)]
-        self.runner = world.traffic.place(path[:3], s, v, v_des=v, role=2, granted=True,
+        path, s = approach(lt, entry, hold, v * t_arrive, [self.cross, exit_of(lt, self.cross)])
+        self.runner = world.traffic.place(path, s, v, v_des=v, role=2, granted=True,
                                           length=5.2, width=2.0)
         self.actors.append(self.runner)
 

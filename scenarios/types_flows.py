@@ -12,6 +12,7 @@ import numpy as np
 from scenarios.registry import Scenario, register
 from scenarios.toolkit import (
     ActorFlow,
+    approach,
     crossing_connector,
     entry_of,
     exit_of,
@@ -93,9 +94,10 @@ class _JunctionFlow(_Flows):
         for c in self.flow_conns:
             e = entry_of(lt, c)
             hold = float(lt.length[e]) if np.isnan(lt.hold_s[e]) else float(lt.hold_s[e])
-            path, s = upstream(lt, e, hold, float(self.p("source_distance")))
+            path, s = approach(lt, e, hold, float(self.p("source_distance")),
+                               [c, exit_of(lt, c)])
             kind = ActorKind.BICYCLE if lt.kind[c] == LaneKind.BIKE else ActorKind.VEHICLE
-            out.append((([*path, c, exit_of(lt, c)])[:3], s, kind))
+            out.append((path, s, kind))
         return out
 
     def _lights(self, world) -> list[int]:

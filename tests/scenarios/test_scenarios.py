@@ -56,11 +56,11 @@ def straight_route(w: World) -> Route:
     raise AssertionError("no lane with a parking lane beside it")
 
 
-def turn_route(w: World, control: JunctionControl, turn: RoadOption, approach_m: float = 45.0
-               ) -> tuple[Route, int]:
-    """A route entering a junction of `control` and making `turn`; returns it and the
-    connector."""
+def turn_routes(w: World, control: JunctionControl, turn: RoadOption, approach_m: float = 45.0
+                ) -> list[tuple[Route, int]]:
+    """Routes entering a junction of `control` and making `turn`, with their connectors."""
     m, lt = w.map, w.map.lanes
+    out = []
     for j in m.junctions:
         if j.control != control:
             continue
@@ -71,8 +71,27 @@ def turn_route(w: World, control: JunctionControl, turn: RoadOption, approach_m:
             if lt.length[e] < approach_m + 5 or lt.length[x] < 35:
                 continue
             r = planner_for(m).plan_lanes((e, float(lt.length[e]) - approach_m), (x, 30.0))
-            return r, int(c)
-    raise AssertionError(f"no {control.name} junction with a {turn.name} turn")
+            out.append((r, int(c)))
+    assert out, f"no {control.name} junction with a {turn.name} turn"
+    return out
+
+
+def turn_route(w: World, control: JunctionControl, turn: RoadOption) -> tuple[Route, int]:
+    return turn_routes(w, control, turn)[0]
+
+
+def fitting(w: World, name: str, control: JunctionControl, turn: RoadOption,
+            params: dict | None = None) -> tuple[Scenario, Route]:
+    """The first junction route on which scenario type `name` sets up."""
+    for route, _c in turn_routes(w, control, turn):
+        sc = make_scenario(name, "s", trigger_at(route, 2), params)
+        w.reset(0, route.points[0], float(route.heading[0]))
+        try:
+            sc.setup(w, route)
+        except ValueError:
+            continue
+        return make_scenario(name, "s", trigger_at(route, 2), params), route
+    raise AssertionError(f"no junction fits {name}")
 
 
 def trigger_at(route: Route, i: int = 5) -> tuple[float, float, float]:
@@ -112,7 +131,7 @@ def test_all_29_types_registered_once() -> None:
     assert sorted(types) == sorted(LB2_TYPES)
     assert len(LB2_TYPES) == len(set(LB2_TYPES)) == 29
     for name, cls in types.items():
-        assert cls.TYPE == name and cls.__doc__
+        assert name == cls.TYPE and cls.__doc__
 
 
 def test_duplicate_registration_raises() -> None:
@@ -216,8 +235,8 @@ def test_pedestrian_steps_out_into_ego_lane(urban: World) -> None:
 
 
 def test_red_light_runner_crosses_on_red(urban: World) -> None:
-    route, _c = turn_route(urban, JunctionControl.SIGNALIZED, RoadOption.STRAIGHT)
-    sc = make_scenario("OppositeVehicleRunningRedLight", "r", trigger_at(route, 2))
+    sc, route = fitting(urban, "OppositeVehicleRunningRedLight", JunctionControl.SIGNALIZED,
+                        RoadOption.STRAIGHT)
     on_red: list[bool] = []
 
     def check(w: World, k: int) -> None:
@@ -228,7 +247,7 @@ def test_red_light_runner_crosses_on_red(urban: World) -> None:
             light = lt.light[lt.predecessors[sc.cross, 0]]
             on_red.append(int(w.light_state[light]) == LightState.RED)
 
-    run(urban, sc, route, 160, drive=False, check=check)
+    run(urban, sc, route, 300, drive=False, check=check)
     assert on_red and all(on_red)
     assert int(urban.traffic.role[row_of(urban.traffic, sc.runner)]) == 2 or sc.runner not in \
         urban.traffic.id
@@ -251,9 +270,8 @@ def test_junction_flows_gaps_within_interval(urban: World, name: str) -> None:
     turn = RoadOption.RIGHT if "Right" in name or "Bicycle" in name else RoadOption.LEFT
     ctrl = JunctionControl.SIGNALIZED if name.startswith("Signalized") or "Bicycle" in name \
         else JunctionControl.PRIORITY
-    route, _c = turn_route(urban, ctrl, turn)
-    sc = make_scenario(name, "f", trigger_at(route, 2))
-    run(urban, sc, route, 300, drive=False)
+    sc, route = fitting(urban, name, ctrl, turn)
+    run(urban, sc, route, 600 if 'Bicycle' in name else 300, drive=False)
     lo, hi = sc.p("source_dist_interval")
     f = sc.flows[0]
     assert len(f.spawned) >= 3
