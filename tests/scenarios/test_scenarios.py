@@ -323,3 +323,36 @@ def test_parking_exit_start_pose_between_parked_cars(urban: World) -> None:
     dist = sorted(np.hypot(*(c - urban.ego.xy)) for c in cars)
     assert dist == pytest.approx([10.0, 20.0], abs=0.5)
     assert sc.triggered and len(sc.flow.spawned) >= 1
+
+
+def _candidates(name: str) -> list[tuple[str, Route]]:
+    """Routes to try a scenario type on: urban straight and junction routes, then random
+    routes on the highway and rural maps."""
+    w = quiet_world("urban")
+    out = [("urban", straight_route(w))]
+    for ctrl in (JunctionControl.SIGNALIZED, JunctionControl.PRIORITY):
+        for turn in (RoadOption.LEFT, RoadOption.RIGHT, RoadOption.STRAIGHT):
+            out += [("urban", r) for r, _c in turn_routes(w, ctrl, turn)[:4]]
+    for m in ("highway", "rural"):
+        wm = quiet_world(m)
+        rng = np.random.default_rng(1)
+        out += [(m, planner_for(wm.map).random_route(rng, 250.0)) for _ in range(4)]
+    return out
+
+
+@pytest.mark.parametrize("name", LB2_TYPES)
+def test_every_type_sets_up_triggers_and_runs(name: str) -> None:
+    """Each type sets up on some short route, triggers when the ego arrives and runs 10 s."""
+    for map_name, route in _candidates(name):
+        w = quiet_world(map_name)
+        sc = make_scenario(name, "s", trigger_at(route, 3))
+        try:
+            run(w, sc, route, 1, drive=False)
+        except ValueError:
+            continue
+        sc = make_scenario(name, "s", trigger_at(route, 3))
+        run(w, sc, route, 200)
+        assert sc.triggered and sc.window() is not None
+        assert sc.timed_out is False
+        return
+    raise AssertionError(f"{name}: no candidate route fits")
