@@ -29,13 +29,15 @@ class ParkingExit(Scenario):
 
     Parameters: direction ('right' / 'left' parking side), front_vehicle_distance (20 m) and
     behind_vehicle_distance (10 m) of the parked cars from the ego, flow_distance (25 m): gap of
-    the traffic flow on the ego's target lane, which starts behind the ego.
+    the traffic flow on the ego's target lane, which starts 40 m behind the ego at flow_speed
+    (10 m/s).
     Approximation: the flow uses a fixed gap `flow_distance` +-20 % (CARLA's background
     activity). The parking spot is the nearest parking lane on `direction`'s side.
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {
-        "direction": "right", "front_vehicle_distance": 20.0, "behind_vehicle_distance": 10.0, "flow_distance": 25.0, "flow_speed": 10.0}
+        "direction": "right", "front_vehicle_distance": 20.0, "behind_vehicle_distance": 10.0,
+        "flow_distance": 25.0, "flow_speed": 10.0}
     END_M = 40.0
 
     def _parking(self, world) -> tuple[int, float]:
@@ -106,7 +108,8 @@ class ParkingCutIn(_CutIn):
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {
-        "direction": "right", "distance": 35.0, "blocker_distance": 28.0, "speed": 13.0, "activation_m": 20.0}
+        "direction": "right", "distance": 35.0, "blocker_distance": 28.0, "speed": 13.0,
+        "activation_m": 20.0}
 
     def spawn(self, world) -> None:
         lt = world.map.lanes
@@ -175,7 +178,6 @@ class HighwayCutIn(_CutIn):
         "direction": "right", "speed_ratio": 0.8, "ahead_m": 15.0}
 
     def start(self, world) -> None:
-        lt = world.map.lanes
         self.cut_arc = self.ego_arc + float(self.p("ahead_m"))
         side = side_lane(world.map, self.trigger_lane, self.p("direction"))
         v = float(self.p("speed_ratio")) * max(world.ego.speed, 5.0)
@@ -192,7 +194,8 @@ class HardBreakRoute(Scenario):
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {
-        "distance": 20.0, "speed": 10.0, "brake_after_s": 2.0, "decel_mps2": 6.0, "stop_duration_s": 10.0}
+        "distance": 20.0, "speed": 10.0, "brake_after_s": 2.0, "decel_mps2": 6.0,
+        "stop_duration_s": 10.0}
     END_M = 150.0
 
     def start(self, world) -> None:
@@ -229,7 +232,8 @@ class ControlLoss(Scenario):
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {
-        "distances": (15.0, 30.0, 45.0), "spot_m": 5.0, "throttle_noise": 0.03, "steer_noise": 0.055}
+        "distances": (15.0, 30.0, 45.0), "spot_m": 5.0, "throttle_noise": 0.03,
+        "steer_noise": 0.055}
     END_M = 60.0
 
     def start(self, world) -> None:

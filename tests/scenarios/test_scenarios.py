@@ -317,7 +317,7 @@ def test_parking_exit_start_pose_between_parked_cars(urban: World) -> None:
     sc = make_scenario("ParkingExit", "p", trigger_at(route, 15))
     run(urban, sc, route, 60, drive=False)
     lt = urban.map.lanes
-    lane, s, _d = urban.map.project(urban.ego.xy, urban.ego.heading, kinds=(LaneKind.PARKING,))
+    lane, _s, _d = urban.map.project(urban.ego.xy, urban.ego.heading, kinds=(LaneKind.PARKING,))
     assert lt.kind[lane] == LaneKind.PARKING
     cars = [urban.scripted.xy[np.flatnonzero(urban.scripted.id == a)[0]] for a in sc.actors]
     dist = sorted(np.hypot(*(c - urban.ego.xy)) for c in cars)
@@ -325,7 +325,7 @@ def test_parking_exit_start_pose_between_parked_cars(urban: World) -> None:
     assert sc.triggered and len(sc.flow.spawned) >= 1
 
 
-def _candidates(name: str) -> list[tuple[str, Route]]:
+def _candidates() -> list[tuple[str, Route]]:
     """Routes to try a scenario type on: urban straight and junction routes, then random
     routes on the highway and rural maps."""
     w = quiet_world("urban")
@@ -343,7 +343,7 @@ def _candidates(name: str) -> list[tuple[str, Route]]:
 @pytest.mark.parametrize("name", LB2_TYPES)
 def test_every_type_sets_up_triggers_and_runs(name: str) -> None:
     """Each type sets up on some short route, triggers when the ego arrives and runs 10 s."""
-    for map_name, route in _candidates(name):
+    for map_name, route in _candidates():
         w = quiet_world(map_name)
         sc = make_scenario(name, "s", trigger_at(route, 3))
         try:
