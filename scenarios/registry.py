@@ -129,8 +129,17 @@ class Scenario:
 
     @classmethod
     def defaults(cls) -> dict[str, Any]:
-        """The type's parameters with their defaults (a fresh dict)."""
-        out = dict(cls.PARAMS)
+        """The type's parameters with their defaults (a fresh dict): the leaderboard's, from the
+        catalogue (its point parameters default to None: the behaviour derives them from the
+        map), then the behaviour's own `PARAMS` (extras, and values it must approximate)."""
+        from scenarios.catalog import SCENARIO_TYPES
+
+        out: dict[str, Any] = {}
+        entry = SCENARIO_TYPES.get(cls.TYPE)
+        if entry is not None:
+            out.update({k: v.plain() for k, v in entry.defaults.items()})
+            out.update(dict.fromkeys(entry.points))
+        out.update(cls.PARAMS)
         if cls.TIMEOUT:
             out.setdefault("timeout_s", FLOW_TIMEOUT_S)
         return out

@@ -108,6 +108,13 @@ class ParamValue:
         if given != 1:
             raise ValueError(f"ParamValue needs exactly one of value / range / point, got {self}")
 
+    def plain(self) -> Scalar | tuple[float, ...]:
+        """The parameter as a plain Python value: the scalar, the (from, to) pair or the (x, y,
+        z) point."""
+        if self.value is not None:
+            return self.value
+        return tuple(self.range) if self.range is not None else tuple(self.point)
+
     @property
     def kind(self) -> str:
         """"value", "range" or "point"."""

@@ -35,6 +35,7 @@ import argparse
 import dataclasses
 import importlib
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -211,9 +212,15 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     anyway)."""
     t_wall = time.perf_counter()
     world = world or World(world_config)
-    world.reset(seed, np.asarray(route.points[0], float), float(route.heading[0]))
+    start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
+    for sc in scenarios:  # a scenario may place the ego (ParkingExit starts it parked)
+        pose = getattr(sc, "start_pose", lambda w, r: None)(world, route)
+        if pose is not None:
+            start_xy, start_h = np.asarray(pose[0], float), float(pose[1])
+    world.reset(seed, start_xy, start_h)
     for sc in scenarios:
         sc.setup(world, route)
+    noise_rng = np.random.default_rng(seed)
     driver.reset(world.map, route)
     crit = Criteria.build(world, route, scenarios, criteria_config)
     rec = _Recorder()
@@ -228,6 +235,12 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         for sc in scenarios:
             sc.tick(world)
         throttle, steer, brake = (float(v) for v in driver.step(world))
+        for sc in scenarios:  # ControlLoss perturbs the ego's controls
+            noise = getattr(sc, "control_noise", None)
+            if noise is not None:
+                d_throttle, d_steer = noise(noise_rng)
+                throttle = min(max(throttle + d_throttle, 0.0), 1.0)
+                steer = min(max(steer + d_steer, -1.0), 1.0)
         controls.append((throttle, steer, brake))
         decisions.append(_decision(driver))
         events = world.step(throttle, steer, brake)
@@ -268,6 +281,28 @@ def _town_config(town: str, vehicles: int, pedestrians: int, weather: str | None
     return WorldConfig(**kw), m
 
 
+def route_scenarios(spec, route: Route) -> list:
+    """The scenario objects of a route spec: those whose trigger lies on the dense route (the
+    leaderboard's 2 m / 10 degree rule), built from the registry; the others are reported on
+    stderr and left out."""
+    from scenarios.registry import make_scenario  # lazy: keeps `run_route` free of types
+    from scenarios.route_file import scenarios_on_route
+
+    placed, dropped = scenarios_on_route(spec, route)
+    for d in dropped:
+        print(f"drivecot-run: {d.reason}", file=sys.stderr)
+    out = []
+    for p in placed:
+        s = p.scenario
+        x, y, _z, yaw_deg = s.trigger_point
+        params = {k: v.plain() for k, v in s.params.items()}
+        try:
+            out.append(make_scenario(s.type, s.name, (x, y, math.radians(yaw_deg)), params))
+        except ValueError as e:  # a type this project does not run (e.g. overtaking ones)
+            print(f"drivecot-run: scenario {s.name!r} left out: {e}", file=sys.stderr)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """`drivecot-run --routes FILE --route-id ID --driver expert --out DIR`."""
     ap = argparse.ArgumentParser(prog="drivecot-run", description="Run one route of a route "
@@ -297,11 +332,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     world = World(config)
     route = dense_route(spec, world.map)
-    n_sc = len(getattr(spec, "scenarios", ()) or ())
-    if n_sc:
-        print(f"drivecot-run: note: {n_sc} scenario(s) of the route are not instantiated by "
-              "this runner yet", file=sys.stderr)
-    res = run_route(config, route, make_driver(a.driver), a.seed, max_s=a.max_s,
+    scenarios = route_scenarios(spec, route)
+    res = run_route(config, route, make_driver(a.driver), a.seed, scenarios, max_s=a.max_s,
                     criteria_config=CriteriaConfig(blocked_s=a.blocked_s),
                     route_id=str(spec.id), town=str(spec.town), out_dir=a.out, world=world,
                     driver_name=a.driver)
