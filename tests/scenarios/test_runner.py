@@ -125,23 +125,18 @@ def test_scenarios_package_does_not_import_expert():
             assert not any(n.split(".")[0] == "expert" for n in names), path
 
 
-def test_drivecot_run_cli_with_a_stand_in_route_file(tmp_path, monkeypatch):
-    """drivecot-run end to end; scenarios.route_file is replaced by a minimal stand-in."""
-    import sys
-    import types
-
+def test_drivecot_run_cli_on_a_route_file(tmp_path):
+    """drivecot-run end to end on a real route file with one scenario on the route."""
+    from scenarios.route_file import RouteSpec, ScenarioSpec, write_routes
     from scenarios.runner import main as run_main
 
     route = short_route("urban", 1, 80.0)
-    spec = types.SimpleNamespace(id="7", town="urban:0", waypoints=np.c_[route.points[[0, -1]],
-                                                                          np.zeros(2)],
-                                 weathers=(), scenarios=())
-    fake = types.ModuleType("scenarios.route_file")
-    fake.read_routes = lambda path: [spec]
-    fake.town_map = lambda town: ("urban", 0, {})
-    fake.dense_route = lambda s, world_map: route
-    monkeypatch.setitem(sys.modules, "scenarios.route_file", fake)
-    (tmp_path / "routes.xml").write_text("<routes/>")
+    keys = route.points[[0, len(route) // 2, -1]]
+    mid = len(route) // 3
+    trigger = (*route.points[mid], 0.0, float(np.degrees(route.heading[mid])))
+    spec = RouteSpec(id="7", town="urban:0", weathers=(), waypoints=np.c_[keys, np.zeros(3)],
+                     scenarios=(ScenarioSpec("ControlLoss_1", "ControlLoss", trigger, {}),))
+    write_routes(tmp_path / "routes.xml", [spec])
     rc = run_main(["--routes", str(tmp_path / "routes.xml"), "--route-id", "7", "--driver",
                    "follower", "--out", str(tmp_path / "out"), "--vehicles", "0",
                    "--pedestrians", "0"])
@@ -149,7 +144,8 @@ def test_drivecot_run_cli_with_a_stand_in_route_file(tmp_path, monkeypatch):
     d = json.loads((tmp_path / "out" / "results.json").read_text())
     validate_results(d)
     assert d["route_id"] == "7" and d["town"] == "urban:0" and d["termination"] == "completed"
-    assert (tmp_path / "out" / "run_log.npz").exists()
+    meta = json.loads(str(np.load(tmp_path / "out" / "run_log.npz")["meta"]))
+    assert meta["scenarios"] == ["ControlLoss_1"]  # the route's scenario was built and ran
     with pytest.raises(SystemExit):
         run_main(["--routes", str(tmp_path / "routes.xml"), "--route-id", "8", "--out",
                   str(tmp_path / "out")])
