@@ -275,9 +275,12 @@ class OppositeVehicleTakingPriority(_Runner):
 class BlockedIntersection(Scenario):
     """A stopped car blocks the exit of the ego's turn, `blocker_distance` m past the junction
     (centre of the car at that arc length on the exit lane). Parameters: blocker_distance
-    (5 m). It stands until the scenario ends."""
+    (5 m), block_time_s (10 s), block_near_m (15 m): as the leaderboard's, once the ego has come
+    within `block_near_m` of the blocker the blocker stays `block_time_s` more and is removed
+    (the ego must wait, not push through)."""
 
-    PARAMS: ClassVar[dict[str, Any]] = {"blocker_distance": 5.0}
+    PARAMS: ClassVar[dict[str, Any]] = {"blocker_distance": 5.0, "block_time_s": 10.0,
+                                        "block_near_m": 15.0}
     END_M = 80.0
     TIMEOUT = True
 
@@ -291,6 +294,17 @@ class BlockedIntersection(Scenario):
         self.blocker_xy = xy[0]
         self.blocker = standing(world, ActorKind.VEHICLE, xy[0], float(h[0]))
         self.actors.append(self.blocker)
+        self.t_near: float | None = None
+
+    def update(self, world) -> None:
+        if self.blocker < 0:
+            return
+        if self.t_near is None:
+            if np.hypot(*(world.ego.xy - self.blocker_xy)) < float(self.p("block_near_m")):
+                self.t_near = float(world.t)
+        elif world.t - self.t_near >= float(self.p("block_time_s")):
+            world.scripted.remove([self.blocker])
+            self.blocker = -1
 
 
 @register("PriorityAtJunction")

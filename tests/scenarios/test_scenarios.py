@@ -264,6 +264,24 @@ def test_blocked_intersection_car_5m_past_turn(urban: World) -> None:
     assert lane == ex and s == pytest.approx(5.0, abs=0.3) and abs(d) < 0.2
 
 
+def test_blocked_intersection_blocker_leaves_after_the_ego_waits(urban: World) -> None:
+    """The follower drives up and stops behind the blocker; block_time_s after the ego came
+    near, the blocker is gone and the ego gets through."""
+    route, _conn = turn_route(urban, JunctionControl.PRIORITY, RoadOption.RIGHT)
+    sc = make_scenario("BlockedIntersection", "b", trigger_at(route), {"block_time_s": 4.0})
+    seen: dict[str, float] = {}
+
+    def check(w: World, _k: int) -> None:
+        if sc.t_near is not None and "near" not in seen:
+            seen["near"] = w.t
+        if "near" in seen and "gone" not in seen and sc.blocker not in w.scripted.id:
+            seen["gone"] = w.t
+
+    run(urban, sc, route, 900, check=check)
+    assert "near" in seen and "gone" in seen
+    assert seen["gone"] - seen["near"] == pytest.approx(4.0, abs=0.1)
+
+
 @pytest.mark.parametrize("name", ["NonSignalizedJunctionLeftTurn",
                                   "SignalizedJunctionRightTurn", "CrossingBicycleFlow"])
 def test_junction_flows_gaps_within_interval(urban: World, name: str) -> None:
