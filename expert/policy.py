@@ -82,7 +82,8 @@ class Expert:
             box, lanes_ahead, world.light_state, e.speed)
         # ahead vehicle
         others = slice(1, None)
-        vehicle = np.isin(table.kind[others], (ActorKind.VEHICLE, ActorKind.BICYCLE))
+        kinds = table.kind[others]
+        vehicle = (kinds == ActorKind.VEHICLE) | (kinds == ActorKind.BICYCLE)
         lane = world.ego_lane if world.ego_lane >= 0 else int(self.view.route.lanes[self.view.i])
         limit_kmh = float(lt.speed_limit[lane]) * 3.6
         ahead = find_ahead(self.view, table.xy[others], table.heading[others],
@@ -161,9 +162,9 @@ class Expert:
         target = to_ego(v.points_at(np.array([v.progress_m + cfg.target_point_m])), xy,
                         heading)[0]
         opts = v.route.options[v.span(d_wpt + cfg.n_waypoints * cfg.waypoint_spacing_m)]
-        if np.isin(opts, (RoadOption.CHANGELANELEFT, RoadOption.CHANGELANERIGHT)).any():
+        if ((opts == RoadOption.CHANGELANELEFT) | (opts == RoadOption.CHANGELANERIGHT)).any():
             path = PathClass.LANE_CHANGE
-        elif np.isin(opts, (RoadOption.LEFT, RoadOption.RIGHT)).any():
+        elif ((opts == RoadOption.LEFT) | (opts == RoadOption.RIGHT)).any():
             path = PathClass.TURN
         else:
             path = PathClass.STRAIGHT
@@ -206,8 +207,6 @@ class Expert:
             self.streak = {}
             return -1
         frames = collision_horizon_frames(e.speed * 3.6, cfg)
-        ego_xy, ego_h = roll_ego(e, self.ego_cfg, self.view, self.lon, self.lat, target_kmh,
-                                 frames, self.dt, cfg, self.steer_scale)
         xy, h = roll_actors(table.xy[rows], table.heading[rows], table.speed[rows], accel[rows],
                             yaw_rate[rows], frames, self.dt)
         ids = table.id[rows]
@@ -216,9 +215,21 @@ class Expert:
         # hold the ego forever)
         dangerous = np.array([self.streak.get(int(i), 0) > cfg.dangerous_after_frames
                               for i in ids], bool) & (table.speed[rows] > MOVING_MPS)
+        inflate = np.where(dangerous, cfg.dangerous_distance_m, 0.0)
+        # an actor the ego cannot reach within the horizon even at full throttle needs no
+        # rollout of the ego: skip it when no actor is within reach
+        t = self.dt * np.arange(1, frames + 1)
+        ego_reach = e.speed * t + 0.5 * self.ego_cfg.accel_max_mps2 * t * t
+        radius = 0.5 * (np.hypot(self.ego_cfg.length_m, self.ego_cfg.width_m) + np.hypot(
+            table.length[rows], table.width[rows])) + inflate
+        gap = np.hypot(*(xy - e.xy).transpose(2, 0, 1)) - radius[:, None] - ego_reach[None]
+        if (gap > 0).all():
+            self.streak = {}
+            return -1
+        ego_xy, ego_h = roll_ego(e, self.ego_cfg, self.view, self.lon, self.lat, target_kmh,
+                                 frames, self.dt, cfg, self.steer_scale)
         f = predict_collisions(ego_xy, ego_h, self.ego_cfg.length_m, self.ego_cfg.width_m, xy, h,
-                               table.length[rows], table.width[rows],
-                               np.where(dangerous, cfg.dangerous_distance_m, 0.0))
+                               table.length[rows], table.width[rows], inflate)
         self.streak = {int(i): self.streak.get(int(i), 0) + 1 for i in ids[f.hit]}
         if not f.hit.any():
             return -1

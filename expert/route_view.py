@@ -8,6 +8,9 @@ import numpy as np
 
 from sim.route import Route
 
+FINE_M = 0.25  # resolution of `point_at` (m)
+INV_FINE = 1.0 / FINE_M
+
 
 class RouteView:
     """Tracks the ego's progress along a `Route` (M points) by arc length."""
@@ -18,9 +21,10 @@ class RouteView:
         self.s = np.concatenate([[0.0], np.cumsum(seg)])  # (M,) m
         self.length = float(self.s[-1])
         self.i = 0  # nearest route point so far
-        self._px = route.points[:, 0].tolist()
-        self._py = route.points[:, 1].tolist()
-        self._s = self.s.tolist()
+        # the route resampled every FINE_M of arc length, as lists, for O(1) lookups in rollouts
+        fine = self.points_at(np.arange(0.0, self.length + FINE_M, FINE_M))
+        self._fx = fine[:, 0].tolist()
+        self._fy = fine[:, 1].tolist()
 
     def update(self, xy: np.ndarray, window: int = 40) -> None:
         """Advance the nearest-point index (never backwards) from the ego position."""
@@ -33,25 +37,10 @@ class RouteView:
         return float(self.s[self.i])
 
     def point_at(self, s: float) -> tuple[float, float]:
-        """Route point at arc length s (m), clipped to the ends (pure Python, for rollouts)."""
-        ss = self._s
-        if s <= 0.0:
-            return self._px[0], self._py[0]
-        if s >= ss[-1]:
-            return self._px[-1], self._py[-1]
-        j = self._index(s)
-        f = (s - ss[j]) / max(ss[j + 1] - ss[j], 1e-9)
-        return (self._px[j] + f * (self._px[j + 1] - self._px[j]),
-                self._py[j] + f * (self._py[j + 1] - self._py[j]))
-
-    def _index(self, s: float) -> int:
-        ss = self._s
-        j = min(int(s), len(ss) - 2)  # points are about 1 m apart: start near s
-        while j > 0 and ss[j] > s:
-            j -= 1
-        while j < len(ss) - 2 and ss[j + 1] < s:
-            j += 1
-        return j
+        """Route point at arc length s (m), to the nearest FINE_M, clipped to the ends (pure
+        Python, for rollouts)."""
+        k = min(max(int(s * INV_FINE + 0.5), 0), len(self._fx) - 1)
+        return self._fx[k], self._fy[k]
 
     def points_at(self, s: np.ndarray) -> np.ndarray:
         """Route points (N, 2) at arc lengths s (N,) m (clipped)."""
