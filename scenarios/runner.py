@@ -14,11 +14,18 @@ scenario's `setup(world, route)`, then per tick: each scenario's `tick(world)`, 
 `step(world)`, `World.step(*control)`, the criteria's `update(world, events)`; the run ends on a
 termination (completed / route_dev / vehicle_blocked / route_timeout) or at `max_s` (max_time).
 
+Route weather: with `weathers` ((route percentage, Weather) keyframes, a RouteSpec's), the
+runner sets `world.weather = weather_at(weathers, route completion %)` after the reset and after
+every tick's criteria update, as leaderboard's RouteWeatherBehavior interpolates the route's
+weather along route_percentage (no randomness; the actor digests do not depend on it).
+`drivecot-run` uses the route file's keyframes unless `--weather PRESET` is given.
+
 Run log (`run_log.npz`, numpy savez_compressed; T ticks, T + 1 snapshots: after the reset and
 after every step; N the most actors in any snapshot):
   meta: JSON str {"schema": "drivecot.runlog/1", "config": WorldConfig as a dict, "seed",
         "route_id", "town", "driver", "dt", "ticks", "termination", "scenarios": [names]
-        of the scenario objects (a replay needs the same objects again)}
+        of the scenario objects (a replay needs the same objects again), "weathers": the
+        weather keyframes as [[pct, {Weather fields}], ...] or null}
   route_points (M, 2) f8, route_options (M,) i8, route_lanes (M,) i8, route_s (M,) f8,
   route_heading (M,) f8: the dense route;
   controls (T, 3) f8 throttle / steer / brake exactly as passed to `World.step`;
@@ -26,7 +33,8 @@ after every step; N the most actors in any snapshot):
   actor_count (T + 1,) i4; actor_id (T + 1, N) i8 (-1 padding); actor_kind (T + 1, N) i1
   (-1 padding); actor_xy (T + 1, N, 2) f4 m; actor_heading (T + 1, N) f4 rad;
   actor_speed (T + 1, N) f4 m/s: the compact actor table per snapshot;
-  decisions (T,) str: the driver's CoT final decision name per tick ("" when none).
+  decisions (T,) str: the driver's CoT final decision name per tick ("" when none);
+  route_pct (T + 1,) f8: route completion (%) at each snapshot (what the weather follows).
 """
 
 from __future__ import annotations
@@ -51,7 +59,10 @@ from sim.config import WorldConfig
 from sim.follower import RouteFollower
 from sim.map import Map
 from sim.route import Route
+from sim.sensors.weather import Weather, weather_at
 from sim.world import World
+
+Keyframes = Sequence[tuple[float, Weather]]
 
 LOG_SCHEMA = "drivecot.runlog/1"
 LOG_NAME = "run_log.npz"
@@ -151,9 +162,11 @@ class _Recorder:
     def __init__(self) -> None:
         self.digests: list[str] = []
         self.tables: list[tuple[np.ndarray, ...]] = []
+        self.route_pct: list[float] = []
 
-    def snap(self, world) -> None:
+    def snap(self, world, route_pct: float) -> None:
         a = world.actors()
+        self.route_pct.append(float(route_pct))
         self.digests.append(a.digest())
         self.tables.append((a.id.copy(), a.kind.astype(np.int8), a.xy.astype(np.float32),
                             a.heading.astype(np.float32), a.speed.astype(np.float32)))
@@ -196,20 +209,23 @@ def write_log(path: Path, meta: dict, route: Route, controls: np.ndarray, rec: _
         route_lanes=np.asarray(route.lanes, np.int64), route_s=np.asarray(route.s, np.float64),
         route_heading=np.asarray(route.heading, np.float64),
         controls=controls.reshape(-1, 3), digests=np.array(rec.digests, dtype="<U64"),
-        decisions=np.array(decisions, dtype="<U32"), **rec.arrays())
+        decisions=np.array(decisions, dtype="<U32"),
+        route_pct=np.array(rec.route_pct, np.float64), **rec.arrays())
 
 
 def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int,
               scenarios: Sequence[Scenario] = (), max_s: float | None = None,
               criteria_config: CriteriaConfig | None = None, route_id: str = "",
               town: str = "", out_dir: Path | str | None = None,
-              world: World | None = None, driver_name: str | None = None) -> RunResult:
+              world: World | None = None, driver_name: str | None = None,
+              weathers: Keyframes | None = None) -> RunResult:
     """Run `route` with `driver` from `seed` (tick order in the module docstring).
 
     max_s: a hard cap on simulated time (s; termination "max_time"), on top of the route
     timeout of the criteria. out_dir: where `results.json` and `run_log.npz` go (nothing is
     written when None). world: reuse a World built for `world_config` (its map is cached
-    anyway)."""
+    anyway). weathers: the route's weather keyframes (module docstring); None or empty keeps
+    the config's weather all along."""
     t_wall = time.perf_counter()
     world = world or World(world_config)
     start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
@@ -223,8 +239,15 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     noise_rng = np.random.default_rng(seed)
     driver.reset(world.map, route)
     crit = Criteria.build(world, route, scenarios, criteria_config)
+    keyframes = sorted(weathers or (), key=lambda f: f[0])
+
+    def follow_weather() -> None:
+        if keyframes:
+            world.weather = weather_at(keyframes, crit.progress.rc_pct)
+
+    follow_weather()
     rec = _Recorder()
-    rec.snap(world)
+    rec.snap(world, crit.progress.rc_pct)
     controls: list[tuple[float, float, float]] = []
     decisions: list[str] = []
     reason = ""
@@ -244,8 +267,9 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         controls.append((throttle, steer, brake))
         decisions.append(_decision(driver))
         events = world.step(throttle, steer, brake)
-        rec.snap(world)
         reason = crit.update(world, events)
+        follow_weather()
+        rec.snap(world, crit.progress.rc_pct)
     crit.finish(world)
     infractions = crit.infractions
     name = driver_name or getattr(driver, "name", type(driver).__name__)
@@ -259,7 +283,9 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         meta = {"schema": LOG_SCHEMA, "config": config_to_dict(world.config), "seed": int(seed),
                 "route_id": str(route_id), "town": str(town), "driver": name,
                 "dt": world.dt, "ticks": len(controls), "termination": reason,
-                "scenarios": [str(getattr(sc, "name", type(sc).__name__)) for sc in scenarios]}
+                "scenarios": [str(getattr(sc, "name", type(sc).__name__)) for sc in scenarios],
+                "weathers": ([[float(p), dataclasses.asdict(w)] for p, w in keyframes]
+                             if keyframes else None)}
         log_path = out / LOG_NAME
         write_log(log_path, meta, route, np.array(controls, np.float64), rec, decisions)
         results_path = out / RESULTS_NAME
@@ -268,7 +294,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
                      log_path, results_path)
 
 
-def _town_config(town: str, vehicles: int, pedestrians: int, weather: str | None
+def _town_config(town: str, vehicles: int, pedestrians: int, weather: str | Weather | None
                  ) -> tuple[WorldConfig, Any]:
     from scenarios.route_file import town_map  # lazy: written alongside
 
@@ -316,7 +342,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-s", type=float, default=None, help="cap on simulated time (s)")
     ap.add_argument("--vehicles", type=int, default=30)
     ap.add_argument("--pedestrians", type=int, default=15)
-    ap.add_argument("--weather", default=None, help="weather preset (default: ClearNoon)")
+    ap.add_argument("--weather", default=None,
+                    help="weather preset for the whole run (default: the route's weather "
+                         "keyframes, interpolated along the route)")
     ap.add_argument("--blocked-s", type=float, default=180.0)
     a = ap.parse_args(argv)
     from scenarios.route_file import dense_route, read_routes  # lazy: written alongside
@@ -325,8 +353,10 @@ def main(argv: list[str] | None = None) -> int:
     spec = next((s for s in specs if str(s.id) == str(a.route_id)), None)
     if spec is None:
         ap.error(f"route id {a.route_id!r} not in {a.routes} (ids: {[s.id for s in specs]})")
+    keyframes = None if a.weather else (list(spec.weathers) or None)
+    start_weather = weather_at(keyframes, 0.0) if keyframes else a.weather
     try:
-        config, _ = _town_config(spec.town, a.vehicles, a.pedestrians, a.weather)
+        config, _ = _town_config(spec.town, a.vehicles, a.pedestrians, start_weather)
     except (KeyError, ValueError) as e:
         print(f"drivecot-run: town {spec.town!r}: {e}", file=sys.stderr)
         return 2
@@ -336,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
     res = run_route(config, route, make_driver(a.driver), a.seed, scenarios, max_s=a.max_s,
                     criteria_config=CriteriaConfig(blocked_s=a.blocked_s),
                     route_id=str(spec.id), town=str(spec.town), out_dir=a.out, world=world,
-                    driver_name=a.driver)
+                    driver_name=a.driver, weathers=keyframes)
     print(json.dumps({"route_id": res.results["route_id"], **res.results["scores"],
                       "termination": res.termination, "ticks": res.ticks,
                       "results": str(res.results_path), "log": str(res.log_path)}))

@@ -8,7 +8,7 @@ from typing import Any
 
 from sim.ego import EgoConfig
 from sim.maps import map_params
-from sim.sensors.weather import weather_from_name
+from sim.sensors.weather import Weather, weather_from_name
 from sim.traffic import TrafficConfig
 
 DT = 1.0 / 20.0  # the fixed simulation step (s)
@@ -21,8 +21,9 @@ class WorldConfig:
     map / map_seed / map_params: which map builder, its seed and parameter overrides.
     vehicles_count / pedestrians_count: background actors held within `traffic_radius_m` of
     the ego (spawned at least `spawn_min_dist_m` away once the episode runs).
-    weather: the CARLA weather preset name (sim.sensors.weather.PRESETS) that sets weather
-    and time of day for the episode's sensors.
+    weather: the CARLA weather preset name (sim.sensors.weather.PRESETS) or a `Weather` value
+    that sets weather and time of day for the episode's sensors (`resolve_weather`); a runner
+    may change `World.weather` during the episode (a route's weather keyframes).
     """
 
     map: str = "urban"
@@ -34,7 +35,7 @@ class WorldConfig:
     spawn_min_dist_m: float = 40.0
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     ego: EgoConfig = field(default_factory=EgoConfig)
-    weather: str = "ClearNoon"
+    weather: str | Weather = "ClearNoon"
 
     def __post_init__(self):
         for key in ("vehicles_count", "pedestrians_count"):
@@ -46,8 +47,11 @@ class WorldConfig:
             if not isinstance(v, int | float) or v < 0:
                 raise ValueError(f"config: {key!r} = {v!r} must be a number >= 0")
         map_params(self.map, self.map_params)  # rejects unknown maps and bad map parameters
+        if isinstance(self.weather, Weather):
+            return
         if not isinstance(self.weather, str):
-            raise ValueError(f"config: 'weather' = {self.weather!r} must be a preset name")
+            raise ValueError(f"config: 'weather' = {self.weather!r} must be a preset name or a "
+                             "Weather")
         try:
             weather_from_name(self.weather)
         except ValueError as e:
@@ -56,6 +60,7 @@ class WorldConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> WorldConfig:
         """Build from a flat dict; nested `traffic` / `ego` dicts override those configs.
+        A `weather` dict gives a `Weather` by field names (as `dataclasses.asdict` writes it).
         Unknown keys raise ValueError naming the key."""
         names = {f.name for f in dataclasses.fields(cls)}
         kw: dict[str, Any] = {}
@@ -69,5 +74,19 @@ class WorldConfig:
                     if kk not in sub_names:
                         raise ValueError(f"config: unknown key {k}.{kk!r} (value {v[kk]!r})")
                 v = sub(**v)
+            if k == "weather" and isinstance(v, dict):
+                w_names = {f.name for f in dataclasses.fields(Weather)}
+                for kk in v:
+                    if kk not in w_names:
+                        raise ValueError(f"config: unknown key weather.{kk!r} (value {v[kk]!r})")
+                try:
+                    v = Weather(**v)
+                except ValueError as e:
+                    raise ValueError(f"config: 'weather': {e}") from None
             kw[k] = v
         return cls(**kw)
+
+
+def resolve_weather(weather: str | Weather) -> Weather:
+    """A config's `weather` as a `Weather`: a preset looked up by name, a `Weather` as is."""
+    return weather if isinstance(weather, Weather) else weather_from_name(weather)

@@ -11,12 +11,12 @@ import numpy as np
 
 from sim.actors import ActorTable, IdSource
 from sim.collisions import CollisionDetector, CollisionEvent
-from sim.config import DT, WorldConfig
+from sim.config import DT, WorldConfig, resolve_weather
 from sim.ego import EgoState, ego_step
 from sim.map import Map
 from sim.maps import build_map
 from sim.scripted import Scripted
-from sim.sensors.weather import Weather, weather_from_name
+from sim.sensors.weather import Weather
 from sim.signals import Signals
 from sim.traffic import Traffic
 from sim.types import ActorKind, Controller
@@ -41,7 +41,8 @@ class World:
     def __init__(self, config: WorldConfig | None = None):
         config = config or WorldConfig()
         self.config = config
-        self.weather: Weather = weather_from_name(config.weather)  # for the sensors
+        # for the sensors; `reset` restores the config's, a runner may change it per tick
+        self.weather: Weather = resolve_weather(config.weather)
         self.map = get_map(config)
         self.signals = Signals(self.map)
         self.collisions = CollisionDetector(self.map)
@@ -57,6 +58,7 @@ class World:
               ) -> None:
         """Start an episode: the ego at `ego_xy` (2,) m facing `ego_heading` rad."""
         self.rng = np.random.default_rng(seed)
+        self.weather = resolve_weather(self.config.weather)
         self.ids = IdSource()
         self.t = 0.0
         self.steps = 0

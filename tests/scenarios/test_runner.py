@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import cv2
@@ -149,3 +150,143 @@ def test_drivecot_run_cli_on_a_route_file(tmp_path):
     with pytest.raises(SystemExit):
         run_main(["--routes", str(tmp_path / "routes.xml"), "--route-id", "8", "--out",
                   str(tmp_path / "out")])
+
+
+# ---- route weather and replay rigs ------------------------------------------------------------
+def _two_keyframes():
+    from sim.sensors.weather import Weather
+
+    return [(0.0, Weather(sun_altitude_angle=90.0, cloudiness=0.0)),
+            (100.0, Weather(sun_altitude_angle=15.0, cloudiness=80.0))]
+
+
+def test_world_config_carries_a_weather_value():
+    from sim.sensors.weather import Weather
+    from sim.world import World
+
+    w = Weather(sun_altitude_angle=20.0, precipitation=30.0)
+    cfg = WorldConfig(map="urban", vehicles_count=0, pedestrians_count=0, weather=w)
+    assert World(cfg).weather == w
+    assert config_from_dict(config_to_dict(cfg)) == cfg
+    with pytest.raises(ValueError, match=r"'weather'.*NoSuchPreset"):
+        WorldConfig(weather="NoSuchPreset")
+    with pytest.raises(ValueError, match="weather"):
+        WorldConfig(weather=3)
+
+
+def test_run_route_follows_the_route_weather_keyframes(tmp_path):
+    from sim.sensors.weather import PRESETS
+    from sim.world import World
+
+    route = short_route("urban", 1, 80.0)
+    frames = _two_keyframes()
+    world = World(config())
+    res = run_route(config(), route, FollowerDriver(), 0, weathers=frames, out_dir=tmp_path,
+                    world=world)
+    assert res.termination == "completed"
+    assert world.weather.sun_altitude_angle == pytest.approx(15.0, abs=8.0)
+    assert world.weather.cloudiness == pytest.approx(80.0, abs=8.0)
+    log = RunLog.load(res.log_path)
+    assert log.route_pct is not None and log.route_pct[-1] > 90.0
+    assert np.all(np.diff(log.route_pct) >= 0)
+    from scenarios.replay import replay_worlds
+
+    alts = [w.weather.sun_altitude_angle for _, w in replay_worlds(log)]
+    assert alts[0] == pytest.approx(90.0, abs=3.0)
+    assert alts[-1] == pytest.approx(15.0, abs=8.0)  # near the 100 % keyframe
+    assert all(a >= b - 1e-9 for a, b in itertools.pairwise(alts))
+    # the same run again: the same actor digests (deterministic)
+    res2 = run_route(config(), route, FollowerDriver(), 0, weathers=frames)
+    assert res2.digests == res.digests
+    # no keyframes: the config's preset all along (reset restores it on a reused world)
+    res3 = run_route(config(), route, FollowerDriver(), 0, max_s=2.0, world=world)
+    assert res3.ticks == 40 and world.weather == PRESETS["ClearNoon"]
+
+
+def test_drivecot_run_uses_the_route_weather_unless_given(tmp_path):
+    from scenarios.route_file import RouteSpec, write_routes
+    from scenarios.runner import main as run_main
+    from sim.sensors.weather import PRESETS
+
+    route = short_route("urban", 1, 80.0)
+    keys = route.points[[0, len(route) // 2, -1]]
+    spec = RouteSpec(id="3", town="urban:0", weathers=tuple(_two_keyframes()),
+                     waypoints=np.c_[keys, np.zeros(3)], scenarios=())
+    write_routes(tmp_path / "routes.xml", [spec])
+    base = ["--routes", str(tmp_path / "routes.xml"), "--route-id", "3", "--driver", "follower",
+            "--vehicles", "0", "--pedestrians", "0"]
+    assert run_main([*base, "--out", str(tmp_path / "a")]) == 0
+    log = RunLog.load(tmp_path / "a" / "run_log.npz")
+    assert [p for p, _ in log.keyframes()] == [0.0, 100.0]
+    from scenarios.replay import replay_worlds
+
+    last = None
+    for _, w in replay_worlds(log):
+        last = w.weather
+    assert log.route_pct[-1] > 90.0
+    assert last.sun_altitude_angle == pytest.approx(15.0, abs=8.0)
+    assert last.cloudiness == pytest.approx(80.0, abs=8.0)
+    assert run_main([*base, "--out", str(tmp_path / "b"), "--weather", "WetSunset",
+                     "--max-s", "2"]) == 0
+    log_b = RunLog.load(tmp_path / "b" / "run_log.npz")
+    assert log_b.meta["weathers"] is None and log_b.meta["config"]["weather"] == "WetSunset"
+    assert all(w.weather == PRESETS["WetSunset"] for _, w in replay_worlds(log_b))
+
+
+@pytest.fixture(scope="module")
+def short_log(tmp_path_factory):
+    out = tmp_path_factory.mktemp("short")
+    res = run_route(config(), short_route("urban", 1, 60.0), FollowerDriver(), 0, max_s=1.0,
+                    out_dir=out, weathers=_two_keyframes())
+    return res.log_path
+
+
+def _frames(video):
+    cap = cv2.VideoCapture(str(video))
+    n, shape = 0, None
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        n, shape = n + 1, frame.shape
+    return n, shape
+
+
+def test_replay_with_a_json_rig(short_log, tmp_path):
+    rig_file = tmp_path / "rig.json"
+    rig_file.write_text(json.dumps([{"id": "CAM_X", "x": 0.8, "y": 0.0, "z": 1.6, "roll": 0.0,
+                                     "pitch": -5.0, "yaw": 10.0, "fov": 90.0, "width": 96,
+                                     "height": 64}]))
+    video = tmp_path / "rig.mp4"
+    assert replay_main([str(short_log), "--out", str(video), "--sensors", str(rig_file),
+                        "--every", "5", "--bev-px", "128"]) == 0
+    assert video.is_file()
+    n, shape = _frames(video)
+    assert n == len(range(0, RunLog.load(short_log).ticks + 1, 5))
+    assert shape == (128, 128 + 192, 3)  # BEV + the 96 x 64 camera scaled to 128 high
+
+
+def test_replay_with_the_six_camera_rig_and_none(short_log, tmp_path):
+    video = tmp_path / "six.mp4"
+    assert replay_main([str(short_log), "--out", str(video), "--sensors", "rig", "--every",
+                        "10", "--width", "96", "--height", "64", "--bev-px", "128"]) == 0
+    n, shape = _frames(video)
+    assert n == 3 and shape == (128, 128 + 3 * 96, 3)  # two rows of three 96 x 64 tiles
+    assert replay_main([str(short_log), "--out", str(tmp_path / "none.mp4"), "--sensors",
+                        "none", "--every", "10", "--bev-px", "128"]) == 0
+    assert _frames(tmp_path / "none.mp4") == (3, (128, 128, 3))
+
+
+def test_replay_rejects_a_bad_rig(short_log, tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps([{"id": "CAM_X", "x": 0.8, "y": 0.0, "z": 1.6, "fov": 0,
+                                "width": 96, "height": 64}]))
+    video = tmp_path / "bad.mp4"
+    assert replay_main([str(short_log), "--out", str(video), "--sensors", str(bad)]) != 0
+    err = capsys.readouterr().err
+    assert "fov" in err and "CAM_X" in err and not video.exists()
+    bad.write_text(json.dumps([{"id": "CAM_X", "x": 0.8, "y": 0.0, "z": 1.6, "zoom": 2}]))
+    assert replay_main([str(short_log), "--out", str(video), "--sensors", str(bad)]) != 0
+    assert "zoom" in capsys.readouterr().err
+    assert replay_main([str(short_log), "--out", str(video), "--sensors", "nope"]) != 0
+    assert "nope" in capsys.readouterr().err
