@@ -205,10 +205,14 @@ class VehicleTurningRoutePedestrian(_AfterTurn):
     kind = ActorKind.PEDESTRIAN
 
 
+LEAD_FACTOR = 0.7  # the runner reaches the junction in this share of the ego's time to it
+
+
 class _Runner(Scenario):
     """An emergency vehicle (role 2) drives through the junction ahead across the ego's path
-    at `speed` ignoring its light / stop sign (it holds the junction's grant from the start),
-    timed to reach the junction when the ego does."""
+    at `speed` (capped by the lanes' limits, as all traffic) ignoring its light / stop sign (it
+    holds the junction's grant from the start), timed to reach the junction when the ego
+    does."""
 
     PARAMS: ClassVar[dict[str, Any]] = {"direction": "right", "speed": 60 * KMH}
     END_M = 100.0
@@ -240,9 +244,13 @@ class _Runner(Scenario):
             world.signals.force(lights, LightState.RED)
             mine = [int(x) for x in (lt.light[entry_of(lt, self.conn)],) if x >= 0]
             world.signals.force(mine, LightState.GREEN)
-        v = float(self.p("speed"))
+        # traffic keeps to the lanes' limits: time the arrival with the speed it will drive
+        vmax = world.traffic.lane_vmax
+        v = min(float(self.p("speed")), float(vmax[entry]), float(vmax[self.cross]))
         ego_left = max(float(self.arc[self.conn_index]) - self.ego_arc, 0.0)
-        t_arrive = ego_left / max(world.ego.speed, 5.0)
+        # a little before the ego at its current speed (it usually speeds up): the runner
+        # must be the one in the junction first
+        t_arrive = LEAD_FACTOR * ego_left / max(world.ego.speed, 5.0)
         hold = float(lt.hold_s[entry]) if not np.isnan(lt.hold_s[entry]) else float(
             lt.length[entry])
         path, s = approach(lt, entry, hold, v * t_arrive, [self.cross, exit_of(lt, self.cross)])
