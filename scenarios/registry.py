@@ -13,6 +13,7 @@ flow scenarios, 240 s by default, as in the leaderboard).
 from __future__ import annotations
 
 import importlib
+import zlib
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -154,7 +155,9 @@ class Scenario:
         self.locate(route)
         self.ego_index = 0
         self.ego_arc = 0.0
-        self.rng = np.random.default_rng(int(world.rng.integers(2 ** 31)))
+        # its own stream from the episode seed and its name: it leaves the world's draws alone
+        # (so a scenario left out, or added, does not change the rest of the episode)
+        self.rng = np.random.default_rng([world.seed, zlib.crc32(self.name.encode())])
         self._track_ego(world, full=True)
         self.spawn(world)
 
@@ -202,6 +205,17 @@ class Scenario:
         return None if self.t_trigger is None else window(self.t_trigger, next_trigger_t)
 
     # ---- what the runner asks -----------------------------------------------------------------
+    def to_spec(self) -> dict[str, Any]:
+        """A JSON-able record that `make_scenario(**spec)` rebuilds this scenario from."""
+        def plain(v: Any) -> Any:
+            if isinstance(v, tuple | list | np.ndarray):
+                return [plain(x) for x in v]
+            return v.item() if isinstance(v, np.generic) else v
+
+        return {"type_name": self.TYPE, "name": self.name,
+                "trigger_point": [float(x) for x in self.trigger_point],
+                "params": {k: plain(v) for k, v in self.params.items()}}
+
     def control_noise(self, rng: np.random.Generator) -> tuple[float, float]:
         """(d_throttle, d_steer) the runner adds to the ego's controls this step."""
         return 0.0, 0.0

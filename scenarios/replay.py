@@ -3,8 +3,9 @@
 `replay(log)` re-simulates the run from the log's world config, seed and per-tick controls
 (the world is deterministic given those) and yields the `ActorTable` of every snapshot (T + 1:
 after the reset and after each step), checking each one's digest against the log; a mismatch
-raises `ReplayMismatch` naming the tick. Runs with scenarios replay only when the same scenario
-objects are passed again (`scenarios=`), since the log keeps their effects only as digests.
+raises `ReplayMismatch` naming the tick. Scenarios of the registry are rebuilt from the log's
+"scenario_specs" (others must be passed again as `scenarios=`); the ego starts where the run
+started it (meta "start": a scenario may place it, ParkingExit does).
 A log with route weather keyframes (meta "weathers", per-snapshot "route_pct") gets the same
 `World.weather` at every snapshot as the run had.
 
@@ -91,8 +92,12 @@ def replay_worlds(log: RunLog | Path | str, scenarios: Sequence[Scenario] = ()
         log = RunLog.load(log)
     world = World(config_from_dict(log.meta["config"]))
     route = log.route
-    world.reset(int(log.meta["seed"]), np.asarray(route.points[0], float),
-                float(route.heading[0]))
+    start = log.meta.get("start") or [*route.points[0], route.heading[0]]
+    world.reset(int(log.meta["seed"]), np.asarray(start[:2], float), float(start[2]))
+    if not scenarios and log.meta.get("scenario_specs"):  # rebuilt from the log
+        from scenarios.registry import make_scenario
+
+        scenarios = [make_scenario(**s) for s in log.meta["scenario_specs"]]
     for sc in scenarios:
         sc.setup(world, route)
     keyframes = log.keyframes() if log.route_pct is not None else []

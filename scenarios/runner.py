@@ -24,7 +24,8 @@ Run log (`run_log.npz`, numpy savez_compressed; T ticks, T + 1 snapshots: after 
 after every step; N the most actors in any snapshot):
   meta: JSON str {"schema": "drivecot.runlog/1", "config": WorldConfig as a dict, "seed",
         "route_id", "town", "driver", "dt", "ticks", "termination", "scenarios": [names]
-        of the scenario objects (a replay needs the same objects again), "weathers": the
+        of the scenarios that ran, "scenario_specs": [make_scenario kwargs] of those from the
+        registry (replay rebuilds them), "start": [x, y, heading] of the ego, "weathers": the
         weather keyframes as [[pct, {Weather fields}], ...] or null}
   route_points (M, 2) f8, route_options (M,) i8, route_lanes (M,) i8, route_s (M,) f8,
   route_heading (M,) f8: the dense route;
@@ -234,8 +235,14 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         if pose is not None:
             start_xy, start_h = np.asarray(pose[0], float), float(pose[1])
     world.reset(seed, start_xy, start_h)
-    for sc in scenarios:
-        sc.setup(world, route)
+    kept = []
+    for sc in scenarios:  # one scenario that cannot be placed does not end the run
+        try:
+            sc.setup(world, route)
+            kept.append(sc)
+        except ValueError as e:
+            print(f"drivecot-run: scenario left out: {e}", file=sys.stderr)
+    scenarios = kept
     noise_rng = np.random.default_rng(seed)
     driver.reset(world.map, route)
     crit = Criteria.build(world, route, scenarios, criteria_config)
@@ -284,6 +291,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
                 "route_id": str(route_id), "town": str(town), "driver": name,
                 "dt": world.dt, "ticks": len(controls), "termination": reason,
                 "scenarios": [str(getattr(sc, "name", type(sc).__name__)) for sc in scenarios],
+                "scenario_specs": [sc.to_spec() for sc in scenarios if hasattr(sc, "to_spec")],
+                "start": [float(start_xy[0]), float(start_xy[1]), start_h],
                 "weathers": ([[float(p), dataclasses.asdict(w)] for p, w in keyframes]
                              if keyframes else None)}
         log_path = out / LOG_NAME

@@ -57,6 +57,7 @@ class World:
     def reset(self, seed: int, ego_xy: np.ndarray, ego_heading: float, ego_speed: float = 0.0
               ) -> None:
         """Start an episode: the ego at `ego_xy` (2,) m facing `ego_heading` rad."""
+        self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self.weather = resolve_weather(self.config.weather)
         self.ids = IdSource()

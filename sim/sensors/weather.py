@@ -107,7 +107,10 @@ def interpolate(w0: Weather, w1: Weather, t: float) -> Weather:
         return w0
     if t == 1.0:
         return w1
-    return Weather(**{f.name: (1 - t) * getattr(w0, f.name) + t * getattr(w1, f.name)
+    def blend(a: float, b: float) -> float:  # never outside [a, b] by rounding
+        return min(max(a + t * (b - a), min(a, b)), max(a, b))
+
+    return Weather(**{f.name: blend(getattr(w0, f.name), getattr(w1, f.name))
                       for f in fields(Weather)})
 
 

@@ -290,3 +290,28 @@ def test_replay_rejects_a_bad_rig(short_log, tmp_path, capsys):
     assert "zoom" in capsys.readouterr().err
     assert replay_main([str(short_log), "--out", str(video), "--sensors", "nope"]) != 0
     assert "nope" in capsys.readouterr().err
+
+
+def test_replay_rebuilds_registry_scenarios_and_the_start_pose(tmp_path):
+    """A run with a scenario that moves actors and one that places the ego replays from the log
+    alone: specs and start pose are logged, digests match tick by tick; a scenario that cannot
+    be placed on the route is left out instead of ending the run."""
+    from scenarios.registry import make_scenario
+    from sim.route import random_route
+    from sim.standard import standard_config
+    from sim.world import World
+
+    cfg = standard_config(vehicles=10, pedestrians=5)
+    world = World(cfg)
+    route = random_route(world.map, np.random.default_rng(4), 250.0)
+    mid = len(route) // 3
+    trig = (*route.points[mid], float(route.heading[mid]))
+    scs = [make_scenario("DynamicObjectCrossing", "cross", trig),
+           make_scenario("HighwayExit", "impossible", trig)]  # no highway here: left out
+    res = run_route(cfg, route, make_driver("follower"), 3, scs, max_s=25.0, world=world,
+                    out_dir=tmp_path)
+    meta = json.loads(str(np.load(res.log_path)["meta"]))
+    assert [s["name"] for s in meta["scenario_specs"]] == ["cross"]
+    assert meta["start"][:2] == pytest.approx(list(route.points[0]))
+    digests = [t.digest() for t in replay(res.log_path)]
+    assert digests == list(res.digests)
