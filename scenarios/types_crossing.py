@@ -283,9 +283,9 @@ class OppositeVehicleTakingPriority(_Runner):
 class BlockedIntersection(Scenario):
     """A stopped car blocks the exit of the ego's turn, `blocker_distance` m past the junction
     (centre of the car at that arc length on the exit lane). Parameters: blocker_distance
-    (5 m), block_time_s (10 s), block_near_m (15 m): as the leaderboard's, once the ego has come
-    within `block_near_m` of the blocker the blocker stays `block_time_s` more and is removed
-    (the ego must wait, not push through)."""
+    (5 m), block_time_s (10 s), block_near_m (15 m): the blocker appears when the scenario
+    triggers; as the leaderboard's, once the ego has come within `block_near_m` of it, it stays
+    `block_time_s` more and is removed (the ego must wait, not push through)."""
 
     PARAMS: ClassVar[dict[str, Any]] = {"blocker_distance": 5.0, "block_time_s": 10.0,
                                         "block_near_m": 15.0}
@@ -299,10 +299,15 @@ class BlockedIntersection(Scenario):
             raise ValueError(f"scenario {self.name!r} (BlockedIntersection): no junction ahead")
         self.exit = exit_of(lt, conn)
         xy, h = lt.pose(np.array([self.exit]), np.array([float(self.p("blocker_distance"))]))
-        self.blocker_xy = xy[0]
-        self.blocker = standing(world, ActorKind.VEHICLE, xy[0], float(h[0]))
-        self.actors.append(self.blocker)
+        self.blocker_xy, self.blocker_h = xy[0], float(h[0])
+        self.blocker = -1
         self.t_near: float | None = None
+
+    def start(self, world) -> None:
+        """The blocker appears at the trigger (earlier, background traffic would queue behind
+        it and hold the ego back before it ever reaches the junction)."""
+        self.blocker = standing(world, ActorKind.VEHICLE, self.blocker_xy, self.blocker_h)
+        self.actors.append(self.blocker)
 
     def update(self, world) -> None:
         if self.blocker < 0:

@@ -20,7 +20,11 @@ from scenarios.toolkit import (
     successor_path,
     upstream,
 )
+from sim.map import PropKind
 from sim.types import ActorKind, LaneKind
+
+SPOT_BEHIND_M = 5.0  # map parked cars kept this far behind the ego's spot (m)
+SPOT_AHEAD_M = 11.0  # and this far ahead: room to pull out (m)
 
 
 @register("ParkingExit")
@@ -47,7 +51,25 @@ class ParkingExit(Scenario):
             raise ValueError(f"scenario {self.name!r} (ParkingExit): no parking lane on the "
                              f"{self.p('direction')} of lane {self.trigger_lane}")
         s = self.trigger_s * lt.length[lane] / max(lt.length[self.trigger_lane], 1e-9)
-        return lane, float(s)
+        return lane, self._free_spot(world.map, lane, float(s))
+
+    @staticmethod
+    def _free_spot(world_map, lane: int, s: float) -> float:
+        """The arc length nearest `s` on the parking lane with none of the map's own parked cars
+        from SPOT_BEHIND_M behind to SPOT_AHEAD_M ahead (room to pull out); `s` when there is
+        no such spot."""
+        lt, props = world_map.lanes, world_map.props
+        cars = props.center[props.kind == PropKind.PARKED_CAR]
+        pts = lt.polyline(lane)
+        d = np.hypot(*(cars[:, None] - pts[None]).transpose(2, 0, 1))  # (cars, points)
+        on_lane = d.min(axis=1) < lt.width[lane]
+        car_s = np.argmin(d, axis=1)[on_lane] * lt.spacing[lane]
+        cand = np.arange(3.0, float(lt.length[lane]) - 3.0, 0.5)
+        rel = car_s[None] - cand[:, None]
+        ok = np.flatnonzero(~((rel > -SPOT_BEHIND_M) & (rel < SPOT_AHEAD_M)).any(axis=1))
+        if len(ok) == 0:
+            return s
+        return float(cand[ok[np.argmin(np.abs(cand[ok] - s))]])
 
     def start_pose(self, world, route) -> tuple[np.ndarray, float]:
         """The parking spot beside the trigger point."""
