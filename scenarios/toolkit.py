@@ -112,17 +112,14 @@ def brake_to(traffic, aid: int, target_mps: float, decel_mps2: float, dt: float)
     if r < 0:
         return float("nan")
     v = max(float(traffic.v[r]) - decel_mps2 * dt, target_mps)
-    traffic.v[r] = v
+    traffic.override(aid, v=v)
     return v
 
 
 def pin_offset(traffic, aid: int, d: float) -> None:
     """Hold a traffic actor at lateral offset `d` (m, right positive) from its lane centre (the
     lane-change slide pulls it back by `TRAFFIC_LAT_MPS * dt` per step; call every step)."""
-    r = row_of(traffic, aid)
-    if r >= 0:
-        traffic.d[r] = d
-        traffic.n_sliding = max(int(traffic.n_sliding), 1)
+    traffic.override(aid, d=d)
 
 
 # ---- junctions ------------------------------------------------------------------------------

@@ -238,9 +238,8 @@ class HardBreakRoute(Scenario):
                 self.stopped_at = float(world.t)
                 self.pin = (float(tr.s[r]), int(tr.lane[r]))
         elif world.t - self.stopped_at < float(self.p("stop_duration_s")):
-            if int(tr.lane[r]) == self.pin[1]:
-                tr.s[r] = self.pin[0]
-            tr.v[r] = 0.0
+            same_lane = int(tr.lane[r]) == self.pin[1]
+            tr.override(self.lead, v=0.0, s=self.pin[0] if same_lane else None)
 
 
 @register("ControlLoss")

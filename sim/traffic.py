@@ -305,6 +305,25 @@ class Traffic:
         self._update_pose()
         return int(aid[0])
 
+    def override(self, aid: int, *, v: float | None = None, s: float | None = None,
+                 d: float | None = None) -> bool:
+        """Scenario control of one actor for this step: set its speed (m/s), its arc length on
+        its lane (m) or its lateral offset from the lane centre (m, right positive; it slides
+        back at `lat_speed_mps` as after a lane change). The traffic model carries on from
+        there, so call every step while the override should hold. False when it is gone."""
+        rows = np.flatnonzero(self.id == aid)
+        if len(rows) == 0:
+            return False
+        r = int(rows[0])
+        if v is not None:
+            self.v[r] = v
+        if s is not None:
+            self.s[r] = s
+        if d is not None:
+            self.d[r] = d
+            self.n_sliding = max(self.n_sliding, 1)
+        return True
+
     def maintain(self, center: np.ndarray, count: int, radius_m: float, min_dist_m: float,
                  occupants: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Despawn actors (role 0 or 3) beyond `radius_m` of `center`; spawn up to `count`."""
