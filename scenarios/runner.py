@@ -47,7 +47,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -64,6 +64,7 @@ from sim.sensors.weather import Weather, weather_at
 from sim.world import World
 
 Keyframes = Sequence[tuple[float, Weather]]
+StepHook = Callable[[World, "Driver", Sequence["Scenario"], tuple[float, float, float]], None]
 
 LOG_SCHEMA = "drivecot.runlog/1"
 LOG_NAME = "run_log.npz"
@@ -219,14 +220,17 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
               criteria_config: CriteriaConfig | None = None, route_id: str = "",
               town: str = "", out_dir: Path | str | None = None,
               world: World | None = None, driver_name: str | None = None,
-              weathers: Keyframes | None = None) -> RunResult:
+              weathers: Keyframes | None = None,
+              on_step: StepHook | None = None) -> RunResult:
     """Run `route` with `driver` from `seed` (tick order in the module docstring).
 
     max_s: a hard cap on simulated time (s; termination "max_time"), on top of the route
     timeout of the criteria. out_dir: where `results.json` and `run_log.npz` go (nothing is
     written when None). world: reuse a World built for `world_config` (its map is cached
     anyway). weathers: the route's weather keyframes (module docstring); None or empty keeps
-    the config's weather all along."""
+    the config's weather all along. on_step: called each tick after the driver's step and
+    before `World.step`, with (world, driver, scenarios, control): the world is then in the
+    state the driver decided on (what a dataset records)."""
     t_wall = time.perf_counter()
     world = world or World(world_config)
     start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
@@ -273,6 +277,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
                 steer = min(max(steer + d_steer, -1.0), 1.0)
         controls.append((throttle, steer, brake))
         decisions.append(_decision(driver))
+        if on_step is not None:
+            on_step(world, driver, scenarios, (throttle, steer, brake))
         events = world.step(throttle, steer, brake)
         reason = crit.update(world, events)
         follow_weather()
