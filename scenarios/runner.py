@@ -69,6 +69,7 @@ StepHook = Callable[[World, "Driver", Sequence["Scenario"], tuple[float, float, 
 LOG_SCHEMA = "drivecot.runlog/1"
 LOG_NAME = "run_log.npz"
 RESULTS_NAME = "results.json"
+STOPPED = "stopped"  # termination when the step hook ends the run
 
 
 @runtime_checkable
@@ -230,7 +231,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     anyway). weathers: the route's weather keyframes (module docstring); None or empty keeps
     the config's weather all along. on_step: called each tick after the driver's step and
     before `World.step`, with (world, driver, scenarios, control): the world is then in the
-    state the driver decided on (what a dataset records)."""
+    state the driver decided on (what a dataset records); a true return ends the run there
+    (termination "stopped", that tick not stepped)."""
     t_wall = time.perf_counter()
     world = world or World(world_config)
     start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
@@ -275,10 +277,11 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
                 d_throttle, d_steer = noise(noise_rng)
                 throttle = min(max(throttle + d_throttle, 0.0), 1.0)
                 steer = min(max(steer + d_steer, -1.0), 1.0)
+        if on_step is not None and on_step(world, driver, scenarios, (throttle, steer, brake)):
+            reason = STOPPED
+            break
         controls.append((throttle, steer, brake))
         decisions.append(_decision(driver))
-        if on_step is not None:
-            on_step(world, driver, scenarios, (throttle, steer, brake))
         events = world.step(throttle, steer, brake)
         reason = crit.update(world, events)
         follow_weather()

@@ -1,0 +1,103 @@
+"""What a dataset generation run records: `GenerateConfig`, a frozen dataclass with defaults
+that work (the README's main job uses them as they are)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from dataset.schema import VIEWS
+from sim.sensors.camera import RIG_TABLE, CameraSpec, rig
+from sim.sensors.lidar import LidarSpec
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """One generation run.
+
+    resolution: camera (width, height) px; cameras: camera ids of the six-camera rig to record
+    (sim.sensors.camera.RIG_TABLE); lidar: record the default 32-channel LiDAR; jpeg_quality:
+    1..100 (lossy: the agent must see the same quality at inference); vehicles / pedestrians:
+    background traffic per scenario; lead_m: the ego starts this far (m) before the trigger
+    point along the route, from rest, so it arrives at driving speed; trigger_timeout_s: a
+    scenario whose trigger the ego has not reached by then (simulated s) records nothing;
+    record_s: the recording window after the trigger (s; cut at the next scenario's trigger
+    point); shard_mb: shards are closed once they hold this many MB; seed: the base of every
+    job's seed (so a dataset is a function of its routes, this config and this seed).
+    """
+
+    resolution: tuple[int, int] = (704, 384)
+    cameras: tuple[str, ...] = VIEWS
+    lidar: bool = True
+    jpeg_quality: int = 90
+    vehicles: int = 30
+    pedestrians: int = 15
+    lead_m: float = 60.0
+    trigger_timeout_s: float = 60.0
+    record_s: float = 20.0
+    shard_mb: float = 256.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        known = [r[0] for r in RIG_TABLE]
+        for c in self.cameras:
+            if c not in known:
+                raise ValueError(f"GenerateConfig: camera {c!r} is not in the rig ({known})")
+        if not self.cameras:
+            raise ValueError("GenerateConfig: cameras must name at least one camera")
+        if len(set(self.cameras)) != len(self.cameras):
+            raise ValueError(f"GenerateConfig: cameras {self.cameras!r} repeat an id")
+        w, h = self.resolution
+        if not (isinstance(w, int) and isinstance(h, int) and w > 0 and h > 0):
+            raise ValueError(f"GenerateConfig: resolution {self.resolution!r} must be two "
+                             f"integers > 0 (width, height)")
+        if not 1 <= int(self.jpeg_quality) <= 100:
+            raise ValueError(f"GenerateConfig: jpeg_quality {self.jpeg_quality!r} must be in "
+                             f"1..100")
+        for name in ("lead_m", "trigger_timeout_s", "record_s", "shard_mb"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"GenerateConfig: {name} {getattr(self, name)!r} must be > 0")
+
+    def camera_specs(self) -> tuple[CameraSpec, ...]:
+        """The recorded cameras, in `cameras` order, at `resolution`."""
+        by_id = {c.id: c for c in rig(*self.resolution)}
+        return tuple(by_id[c] for c in self.cameras)
+
+    def lidar_spec(self) -> LidarSpec | None:
+        return LidarSpec() if self.lidar else None
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GenerateConfig:
+        """Inverse of `to_dict` (lists back to tuples); unknown keys raise naming them."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        bad = sorted(set(d) - names)
+        if bad:
+            raise ValueError(f"GenerateConfig: unknown keys {bad}; known: {sorted(names)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> GenerateConfig:
+        """A JSON file of GenerateConfig fields (any subset); errors name the file."""
+        try:
+            d = json.loads(Path(path).read_text())
+            if not isinstance(d, dict):
+                raise ValueError("must hold a JSON object of GenerateConfig fields")
+            return cls.from_dict(d)
+        except (OSError, ValueError, TypeError) as e:
+            raise ValueError(f"{path}: {e}") from None
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    """"704x384" -> (704, 384); a clear error otherwise."""
+    w, sep, h = text.lower().partition("x")
+    if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
+        raise ValueError(f"--resolution {text!r} must be WIDTHxHEIGHT, e.g. 704x384")
+    return int(w), int(h)
+
+
+__all__ = ["GenerateConfig", "parse_resolution"]

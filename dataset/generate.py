@@ -1,0 +1,235 @@
+"""`drivecot-generate`: run the expert on every scenario of a route set and write a
+CoT-labelled dataset folder (layout in ../shared/DESIGN.md and dataset.shards).
+
+    drivecot-generate                                   # the small built-in default
+    drivecot-generate --routes train --out DIR --workers 2
+    drivecot-generate --routes my_routes.xml --out DIR --resolution 704x384 --no-lidar
+
+Each scenario is a job (dataset.jobs) run on a backend (dataset.backends); a finished job is a
+part file, so a killed run started again with the same arguments skips what is done and gives
+the same dataset as an uninterrupted run. A job that raises is reported with its seed and
+retried once after the others; what still fails is left out and listed in the summary (and in
+meta/info.json). When all jobs are done: splits by scenario (dataset.splits), shards, the
+manifest, meta/info.json and meta/scenarios.parquet. The last line printed is a JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from functools import partial
+from pathlib import Path
+from typing import TextIO
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from dataset.backends import BACKENDS, run_all
+from dataset.config import GenerateConfig, parse_resolution
+from dataset.jobs import ScenarioJob, job_seed, plan_jobs, run_job
+from dataset.progress import Progress
+from dataset.schema import SAMPLE_HZ, SCHEMA_VERSION, features, row_schema
+from dataset.shards import (
+    INFO,
+    MANIFEST,
+    SCENARIOS,
+    SPLIT_ORDER,
+    atomic_write,
+    done_parts,
+    pack,
+    remove_parts,
+    write_json,
+    write_part,
+)
+from dataset.splits import assign_splits, split_report
+from scenarios.route_file import RouteSpec, read_routes
+from scenarios.route_sets import builtin_routes
+from sim.config import DT
+
+PLAN = "meta/plan.json"
+DEFAULT_OUT = Path("drivecot_dataset")
+DEFAULT_LIMIT = 16  # scenarios of the built-in default (about a minute on two cores)
+ROUTE_SETS = ("train", "val", "test")
+
+
+def load_routes(source: str) -> tuple[list[RouteSpec], str]:
+    """(route specs, route set name) of a built-in set name or a route file path."""
+    if source in ROUTE_SETS:
+        return builtin_routes(source), source
+    path = Path(source)
+    if not path.is_file():
+        raise SystemExit(f"drivecot-generate: --routes {source!r} is neither a built-in set "
+                         f"({', '.join(ROUTE_SETS)}) nor a route file")
+    return read_routes(path), path.stem
+
+
+def _work(job: ScenarioJob, cfg: GenerateConfig, root: Path) -> dict:
+    """Run one job in a worker and write its part; returns the part's info."""
+    res = run_job(job, cfg)
+    info = {"meta": res.meta, "counts": res.counts, "sim_s": res.sim_s, "wall_s": res.wall_s,
+            "peak_rss_bytes": res.peak_rss_bytes}
+    write_part(root, job.scenario_id, res.table, info)
+    return info
+
+
+def _check_plan(out: Path, plan: dict) -> None:
+    """Record the plan of a new run; refuse to resume a run planned differently."""
+    path = out / PLAN
+    if not path.exists():
+        write_json(path, plan)
+        return
+    old = json.loads(path.read_text())
+    for key in ("config", "route_set", "scenarios"):
+        if old.get(key) != plan.get(key):
+            diff = key
+            if key == "config":
+                diff = ", ".join(f"config.{k}: {old[key].get(k)!r} -> {v!r}"
+                                 for k, v in plan[key].items() if old[key].get(k) != v)
+            raise SystemExit(f"drivecot-generate: {out} holds a run planned differently "
+                             f"({diff}); use another --out or delete {path}")
+
+
+def _calibration(cfg: GenerateConfig) -> dict:
+    return {c.id: {"x": c.x, "y": c.y, "z": c.z, "roll": c.roll, "pitch": c.pitch,
+                   "yaw": c.yaw, "fov": c.fov, "width": c.width, "height": c.height,
+                   "K": c.intrinsics().tolist(), "cam_to_ego": c.cam_to_ego().tolist()}
+            for c in cfg.camera_specs()}
+
+
+def _finish(out: Path, jobs: list[ScenarioJob], cfg: GenerateConfig, failures: list[dict]
+            ) -> dict:
+    """Splits, shards, scenarios table, info.json and the manifest from the parts."""
+    parts = done_parts(out)
+    ids = [j.scenario_id for j in jobs if j.scenario_id in parts]
+    sizes = {i: parts[i]["meta"]["frames"] for i in ids}
+    counts = {i: {f: {int(c): n for c, n in d.items()} for f, d in parts[i]["counts"].items()}
+              for i in ids}
+    splits = assign_splits(counts, sizes, cfg.seed)
+    by_split = {s: [i for i in ids if splits[i] == s] for s in SPLIT_ORDER}
+    schema = row_schema(cfg.cameras, cfg.lidar)
+    manifest = pack(out, by_split, schema, cfg.shard_mb)
+    rows = [{**parts[i]["meta"], "split": splits[i]} for i in ids]
+    table = pa.Table.from_pylist(rows, schema=pa.schema([
+        ("scenario_id", pa.string()), ("episode_index", pa.int32()), ("type", pa.string()),
+        ("name", pa.string()), ("route_id", pa.string()), ("route_set", pa.string()),
+        ("town", pa.string()), ("map", pa.string()), ("map_seed", pa.int32()),
+        ("weather", pa.string()), ("time_of_day", pa.string()), ("seed", pa.int64()),
+        ("frames", pa.int32()), ("split", pa.string()), ("termination", pa.string())]))
+    with atomic_write(out / SCENARIOS) as tmp:
+        pq.write_table(table, tmp)
+    report = split_report(counts, sizes, splits)
+    info = {"schema_version": SCHEMA_VERSION, "fps": SAMPLE_HZ, "sim_fps": round(1 / DT),
+            "jpeg_quality": cfg.jpeg_quality, "image_compression": "jpeg (lossy)",
+            "cameras": _calibration(cfg),
+            "lidar": cfg.lidar_spec().__dict__ if cfg.lidar else None,
+            "features": features(schema), "splits": by_split,
+            "total_rows": manifest["total_rows"], "total_scenarios": len(ids),
+            "split_report": report, "failures": failures,
+            "generator": {"config": cfg.to_dict(), "route_set": jobs[0].route_set if jobs
+                          else ""}}
+    write_json(out / INFO, info)
+    write_json(out / MANIFEST, manifest)
+    remove_parts(out)
+    return {"samples": manifest["total_rows"], "scenarios": len(ids),
+            "shards": len(manifest["shards"]),
+            "split_samples": {s: report["splits"].get(s, {}).get("samples", 0)
+                              for s in SPLIT_ORDER},
+            "largest_difference": report["largest_difference"]}
+
+
+def generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateConfig,
+             workers: int = 2, backend: str = "process", address: str | None = None,
+             limit: int | None = None, stream: TextIO | None = None) -> dict:
+    """Generate (or resume) the dataset of these routes in `out`; returns the summary."""
+    stream = stream or sys.stderr
+    out = Path(out)
+    jobs = plan_jobs(routes, route_set)[:limit]
+    _check_plan(out, {"schema_version": SCHEMA_VERSION, "config": cfg.to_dict(),
+                      "route_set": route_set, "scenarios": [j.scenario_id for j in jobs]})
+    t0 = time.perf_counter()
+    if (out / MANIFEST).exists():
+        remove_parts(out)  # a run killed after its manifest was written
+        manifest = json.loads((out / MANIFEST).read_text())
+        return {"out": str(out), "status": "complete already",
+                "samples": manifest["total_rows"], "shards": len(manifest["shards"])}
+    done = done_parts(out)
+    todo = [j for j in jobs if j.scenario_id not in done]
+    print(f"drivecot-generate: {len(jobs)} scenarios ({len(jobs) - len(todo)} done before), "
+          f"{workers} worker(s), backend {backend} -> {out}", file=stream)
+    progress = Progress(len(jobs), len(jobs) - len(todo), stream=stream)
+    failed: dict[str, dict] = {}
+    sim_s = wall_s = 0.0
+    peak = 0
+    work = partial(_work, cfg=cfg, root=out)
+    queue = todo
+    for attempt in (1, 2):
+        again = []
+        for job, info, err in run_all(work, queue, workers, backend, address):
+            if err is not None:
+                seed = job_seed(cfg, job.scenario_id)
+                last = err.strip().splitlines()[-1]
+                print(f"\ndrivecot-generate: scenario {job.scenario_id} (seed {seed}) failed "
+                      f"(attempt {attempt}): {last}", file=stream)
+                failed[job.scenario_id] = {"scenario_id": job.scenario_id, "seed": seed,
+                                           "error": last}
+                again.append(job)
+                continue
+            failed.pop(job.scenario_id, None)
+            sim_s += info["sim_s"]
+            wall_s += info["wall_s"]
+            peak = max(peak, info["peak_rss_bytes"])
+            progress.update(info["meta"]["frames"])
+        queue = again
+        if not queue:
+            break
+    progress.close()
+    summary = _finish(out, jobs, cfg, list(failed.values()))
+    dt = time.perf_counter() - t0
+    return {"out": str(out), "status": "complete", **summary, "failed": list(failed.values()),
+            "new_samples": progress.samples, "wall_s": round(dt, 2),
+            "samples_per_s": round(progress.samples / dt, 2) if dt > 0 else None,
+            "sim_s_per_job_wall_s": round(sim_s / wall_s, 2) if wall_s else None,
+            "peak_rss_gib_per_worker": round(peak / 2**30, 3)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="drivecot-generate", description=__doc__.split("\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--routes", default=None,
+                    help="a route file or a built-in set (train / val / test); default: the "
+                         f"first {DEFAULT_LIMIT} scenarios of the built-in train set")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--backend", choices=BACKENDS, default="process")
+    ap.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
+    ap.add_argument("--resolution", default=None, help="camera WIDTHxHEIGHT px (704x384)")
+    ap.add_argument("--cameras", nargs="+", default=None, help="camera ids (default: all six)")
+    ap.add_argument("--no-lidar", action="store_true")
+    ap.add_argument("--jpeg-quality", type=int, default=None, help="1..100 (90)")
+    ap.add_argument("--limit", type=int, default=None, help="only the first N scenarios")
+    ap.add_argument("--seed", type=int, default=None, help="base seed of the jobs (0)")
+    ap.add_argument("--shard-mb", type=float, default=None)
+    ap.add_argument("--config", type=Path, default=None,
+                    help="JSON file of GenerateConfig fields; the flags above override it")
+    a = ap.parse_args(argv)
+    try:
+        base = GenerateConfig.from_file(a.config) if a.config else GenerateConfig()
+        kw: dict = {"resolution": parse_resolution(a.resolution) if a.resolution else None,
+                    "lidar": False if a.no_lidar else None, "jpeg_quality": a.jpeg_quality,
+                    "seed": a.seed, "shard_mb": a.shard_mb,
+                    "cameras": tuple(a.cameras) if a.cameras else None}
+        cfg = replace(base, **{k: v for k, v in kw.items() if v is not None})
+    except ValueError as e:
+        ap.error(str(e))
+    routes, route_set = load_routes(a.routes or "train")
+    limit = a.limit if a.limit is not None else (DEFAULT_LIMIT if a.routes is None else None)
+    summary = generate(routes, route_set, a.out, cfg, a.workers, a.backend, a.address, limit)
+    print(json.dumps(summary))
+    return 0 if not summary.get("failed") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

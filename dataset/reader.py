@@ -1,0 +1,173 @@
+"""Reading a dataset: `ClipDataset`, a torch map-style Dataset of clips for a multi-worker
+DataLoader; the shards are plain Parquet, so pyarrow, pandas or duckdb read them too.
+
+A clip is the sample's current frame and the T-1 before it at 2 Hz, from the same scenario
+(the earliest frames of a scenario repeat its first frame). At construction the label columns
+of the split are read once (small); images are read per item, only the row groups holding the
+clip's frames and only the camera columns, and decoded with OpenCV (at 1/2, 1/4 or 1/8 scale
+straight from the JPEG when `size` is such a fraction of the stored size, which is much faster
+than decoding and resizing).
+
+An item (the default collate stacks items with a batch dim in front):
+  "images" uint8 (V, T, 3, H, W) RGB, V cameras in `cameras` order, the current frame last;
+  "lidar" float32 (N, 4) of the current frame when `lidar=True` (lists: use a custom collate);
+  int64 scalars: every CoT classification field (flags as 0/1), "index", "episode_index",
+  "frame_index"; float32 scalars: every CoT number (inf kept as inf), "timestamp";
+  float32 "waypoints" (10, 2) and "target_point" (2,) m in the ego frame.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import OrderedDict
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from torch.utils.data import Dataset
+
+from dataset.schema import ENUMS, FLAGS, NUMBERS
+from dataset.shards import INFO, MANIFEST
+
+LABELS: tuple[str, ...] = ("index", "episode_index", "frame_index", "timestamp", *FLAGS,
+                           *ENUMS, *NUMBERS, "waypoints", "target_point")
+_REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+            8: cv2.IMREAD_REDUCED_COLOR_8}
+
+
+def reduced_flag(stored: tuple[int, int], size: tuple[int, int] | None) -> int:
+    """The cv2.imdecode flag that decodes a JPEG of `stored` (width, height) px straight at
+    `size` when that is 1/2, 1/4 or 1/8 of it; full size otherwise."""
+    for k, flag in _REDUCED.items():
+        if size is not None and stored[0] == size[0] * k and stored[1] == size[1] * k:
+            return flag
+    return cv2.IMREAD_COLOR
+
+
+def decode_jpeg(data: bytes, flag: int = cv2.IMREAD_COLOR,
+                size: tuple[int, int] | None = None) -> np.ndarray:
+    """JPEG bytes -> (3, H, W) uint8 RGB; decoded with `flag` (`reduced_flag`), then resized
+    to `size` (width, height) px when it still differs."""
+    im = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
+    if im is None:
+        raise ValueError("JPEG does not decode")
+    if size is not None and (im.shape[1], im.shape[0]) != tuple(size):
+        im = cv2.resize(im, size, interpolation=cv2.INTER_AREA)
+    return cv2.cvtColor(im, cv2.COLOR_BGR2RGB).transpose(2, 0, 1)
+
+
+class ClipDataset(Dataset):
+    """Clips of `frames` frames of the `split` of the dataset at `root` (module docstring).
+
+    cameras: camera columns to stack (default: all, in info.json order); size: (width,
+    height) px to decode to (default: as stored); lidar: also return the current frame's
+    points; cache_row_groups: row groups (camera bytes) kept per worker."""
+
+    def __init__(self, root: str | Path, split: str = "train", frames: int = 3,
+                 cameras: tuple[str, ...] | None = None, size: tuple[int, int] | None = None,
+                 lidar: bool = False, cache_row_groups: int = 4):
+        self.root = Path(root)
+        info_path, manifest_path = self.root / INFO, self.root / MANIFEST
+        for p in (info_path, manifest_path):
+            if not p.exists():
+                raise FileNotFoundError(f"{p}: not a complete dataset (run drivecot-generate)")
+        self.info = json.loads(info_path.read_text())
+        manifest = json.loads(manifest_path.read_text())
+        known = list(self.info["cameras"])
+        self.cameras = tuple(cameras or known)
+        for c in self.cameras:
+            if c not in known:
+                raise ValueError(f"{info_path}: camera {c!r} is not in the dataset ({known})")
+        if frames < 1:
+            raise ValueError(f"frames must be >= 1, got {frames}")
+        if lidar and self.info.get("lidar") is None:
+            raise ValueError(f"{info_path}: the dataset has no LiDAR (generated --no-lidar)")
+        self.frames, self.size, self.lidar = frames, size, lidar
+        cam0 = self.info["cameras"][self.cameras[0]]
+        self.flag = reduced_flag((cam0["width"], cam0["height"]), size)
+        self.shards = [s for s in manifest["shards"] if s["split"] == split]
+        if not self.shards:
+            splits = sorted({s["split"] for s in manifest["shards"]})
+            raise ValueError(f"{manifest_path}: no shard of split {split!r} (splits: {splits})")
+        tables, where = [], []
+        for k, s in enumerate(self.shards):
+            pf = pq.ParquetFile(self.root / s["path"])
+            tables.append(pf.read(columns=list(LABELS)))
+            groups = [pf.metadata.row_group(g).num_rows for g in range(pf.num_row_groups)]
+            starts = np.concatenate([[0], np.cumsum(groups)[:-1]])
+            rows = np.arange(sum(groups))
+            g = np.searchsorted(starts, rows, side="right") - 1
+            where.append(np.stack([np.full(len(rows), k), g, rows - starts[g]], axis=1))
+        labels = pa.concat_tables(tables)
+        self.where = np.concatenate(where)  # (rows, 3): shard, row group, row in group
+        self.labels = {n: self._column(labels, n) for n in LABELS}
+        ep, fr = self.labels["episode_index"], self.labels["frame_index"]
+        self.first = np.arange(len(ep)) - fr  # row of each row's episode start
+        if np.any(ep[self.first] != ep):
+            raise ValueError(f"{self.root}: frames of a scenario are not contiguous")
+        self.cache_row_groups = cache_row_groups
+        self._files: dict[int, pq.ParquetFile] = {}
+        self._cache: OrderedDict[tuple[int, int], pa.Table] = OrderedDict()
+
+    @staticmethod
+    def _column(table: pa.Table, name: str) -> np.ndarray:
+        col = table.column(name)
+        if name == "waypoints":
+            return np.asarray(col.combine_chunks().flatten().flatten(), np.float32
+                              ).reshape(-1, 10, 2)
+        if name == "target_point":
+            return np.asarray(col.combine_chunks().flatten(), np.float32).reshape(-1, 2)
+        arr = col.to_numpy()
+        if name in NUMBERS or name == "timestamp":
+            return arr.astype(np.float32)
+        return arr.astype(np.int64)
+
+    def __len__(self) -> int:
+        return len(self.where)
+
+    def _group(self, shard: int, group: int) -> pa.Table:
+        key = (shard, group)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        if shard not in self._files:
+            self._files[shard] = pq.ParquetFile(self.root / self.shards[shard]["path"])
+        cols = list(self.cameras) + (["lidar"] if self.lidar else [])
+        t = self._files[shard].read_row_group(group, columns=cols)
+        self._cache[key] = t
+        if len(self._cache) > self.cache_row_groups:
+            self._cache.popitem(last=False)
+        return t
+
+    def clip_rows(self, i: int) -> np.ndarray:
+        """(T,) dataset rows of item `i`'s clip, oldest first."""
+        return np.maximum(i - np.arange(self.frames - 1, -1, -1), self.first[i])
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"index {i} out of range for {len(self)} samples")
+        i = int(i) % len(self)
+        views: list[list[np.ndarray]] = [[] for _ in self.cameras]
+        for r in self.clip_rows(i):
+            shard, group, row = self.where[r]
+            t = self._group(int(shard), int(group))
+            for v, cam in enumerate(self.cameras):
+                views[v].append(decode_jpeg(t.column(cam)[int(row)].as_py(), self.flag, self.size))
+        item = {n: torch.tensor(a[i]) for n, a in self.labels.items()}
+        item["images"] = torch.from_numpy(np.stack([np.stack(f) for f in views]))
+        if self.lidar:
+            shard, group, row = self.where[i]
+            pts = self._group(int(shard), int(group)).column("lidar")[int(row)].values
+            item["lidar"] = torch.from_numpy(pts.flatten().to_numpy().reshape(-1, 4).copy())
+        return item
+
+    def __getstate__(self) -> dict:  # open files and caches stay with each worker
+        state = self.__dict__.copy()
+        state["_files"], state["_cache"] = {}, OrderedDict()
+        return state
+
+
+__all__ = ["LABELS", "ClipDataset", "decode_jpeg", "reduced_flag"]

@@ -1,0 +1,170 @@
+"""Files of a dataset folder: per-scenario parts while generating, then size-capped shards, the
+manifest, meta/info.json and meta/scenarios.parquet.
+
+Every file is written to "<name>.tmp" and renamed when complete (`atomic_write`), so a killed
+run leaves either the whole file or none. While generating, each finished scenario is one part
+`parts/<scenario id>.parquet` carrying its scenario row, class counts and timing in the schema
+metadata (key `drivecot.part`): the parts are the resume record. Once every job is done,
+`pack` numbers the rows (global `index` in split order train, val, test, then episode index,
+then frame index), writes `data/<split>/shard-NNNNN.parquet` (a new shard once one holds
+`shard_mb` MB; `ROW_GROUP` rows per row group so readers fetch little per clip; JPEG columns
+stored as they are, the others zstd-compressed), the manifest (rows, bytes and SHA-256 per
+shard) and removes the parts.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from dataset.schema import SCHEMA_VERSION, cameras_of
+
+ROW_GROUP = 8
+PART_KEY = b"drivecot.part"
+MANIFEST = "meta/manifest.json"
+INFO = "meta/info.json"
+SCENARIOS = "meta/scenarios.parquet"
+SPLIT_ORDER = ("train", "val", "test")
+
+
+@contextmanager
+def atomic_write(path: Path) -> Iterator[Path]:
+    """Yield a temporary path next to `path`; rename it to `path` when the block succeeds,
+    delete it when the block raises."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_json(path: Path, obj: object) -> None:
+    with atomic_write(path) as tmp:
+        tmp.write_text(json.dumps(obj, indent=1, sort_keys=False))
+
+
+def sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _writer_options(schema: pa.Schema) -> dict:
+    cams = set(cameras_of(schema))
+    return {"compression": {f.name: "none" if f.name in cams else "zstd" for f in schema},
+            "use_dictionary": [f.name for f in schema if f.name not in cams
+                               and (pa.types.is_string(f.type) or pa.types.is_integer(f.type))],
+            "write_statistics": [f.name for f in schema if f.name not in cams]}
+
+
+def part_path(root: Path, scenario_id: str) -> Path:
+    return root / "parts" / f"{scenario_id}.parquet"
+
+
+def write_part(root: Path, scenario_id: str, table: pa.Table, info: dict) -> Path:
+    """Write one finished scenario's rows with `info` (JSON-able) in the schema metadata."""
+    path = part_path(root, scenario_id)
+    table = table.replace_schema_metadata({PART_KEY: json.dumps(info).encode()})
+    with atomic_write(path) as tmp:
+        pq.write_table(table, tmp, row_group_size=ROW_GROUP, **_writer_options(table.schema))
+    return path
+
+
+def read_part_info(path: Path) -> dict:
+    """The metadata a part was written with."""
+    return json.loads(pq.read_schema(path).metadata[PART_KEY])
+
+
+def done_parts(root: Path) -> dict[str, dict]:
+    """scenario id -> part info of every complete part under root/parts (stale .tmp files
+    from a killed run are removed)."""
+    d = root / "parts"
+    if not d.is_dir():
+        return {}
+    for tmp in d.glob("*.tmp"):
+        tmp.unlink()
+    return {p.name.removesuffix(".parquet"): read_part_info(p)
+            for p in sorted(d.glob("*.parquet"))}
+
+
+class _Shard:
+    """One shard being written: rows go to "<path>.tmp", `close` renames it and returns its
+    manifest entry."""
+
+    def __init__(self, root: Path, split: str, number: int, schema: pa.Schema, opts: dict):
+        self.rel = f"data/{split}/shard-{number:05d}.parquet"
+        self.split = split
+        self.path = root / self.rel
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.path.with_name(self.path.name + ".tmp")
+        self.writer = pq.ParquetWriter(self.tmp, schema, **opts)
+        self.rows, self.nbytes, self.scenarios = 0, 0, []
+
+    def add(self, scenario_id: str, table: pa.Table) -> None:
+        self.writer.write_table(table, row_group_size=ROW_GROUP)
+        self.scenarios.append(scenario_id)
+        self.rows += table.num_rows
+        self.nbytes += table.nbytes
+
+    def close(self) -> dict:
+        self.writer.close()
+        os.replace(self.tmp, self.path)
+        return {"path": self.rel, "split": self.split, "rows": self.rows,
+                "bytes": self.path.stat().st_size, "sha256": sha256(self.path),
+                "scenarios": self.scenarios}
+
+
+def pack(root: Path, ids_by_split: dict[str, list[str]], schema: pa.Schema, shard_mb: float
+         ) -> dict:
+    """Write the shards from the parts (module docstring) and return the manifest. Parts are
+    not removed here (see `remove_parts`), so a crash while packing loses nothing."""
+    opts = _writer_options(schema)
+    index = 0
+    shards: list[dict] = []
+    for split in SPLIT_ORDER:
+        shard: _Shard | None = None
+        numbered = 0
+        for sid in ids_by_split.get(split, []):
+            t = pq.read_table(part_path(root, sid)).replace_schema_metadata(None)
+            if t.num_rows == 0:
+                continue
+            t = t.set_column(t.schema.get_field_index("index"), "index",
+                             pa.array(np.arange(index, index + t.num_rows, dtype=np.int64)))
+            index += t.num_rows
+            if shard is None:
+                shard = _Shard(root, split, numbered, schema, opts)
+                numbered += 1
+            shard.add(sid, t)
+            if shard.nbytes >= shard_mb * 1e6:
+                shards.append(shard.close())
+                shard = None
+        if shard is not None:
+            shards.append(shard.close())
+    return {"schema_version": SCHEMA_VERSION, "total_rows": index, "shards": shards}
+
+
+def remove_parts(root: Path) -> None:
+    d = root / "parts"
+    if d.is_dir():
+        for p in d.iterdir():
+            p.unlink()
+        d.rmdir()
+
+
+__all__ = ["INFO", "MANIFEST", "ROW_GROUP", "SCENARIOS", "SPLIT_ORDER", "atomic_write",
+           "done_parts", "pack", "part_path", "read_part_info", "remove_parts", "sha256",
+           "write_json", "write_part"]
