@@ -78,6 +78,7 @@ def _work(job: ScenarioJob, cfg: GenerateConfig, root: Path) -> dict:
 def _check_plan(out: Path, plan: dict) -> None:
     """Record the plan of a new run; refuse to resume a run planned differently."""
     path = out / PLAN
+    plan = json.loads(json.dumps(plan))  # tuples as the file holds them: lists
     if not path.exists():
         write_json(path, plan)
         return

@@ -1,0 +1,152 @@
+"""Generation end to end on a tiny dataset: layout, round trip of every field, determinism,
+resume after a kill in the middle of a scenario, failing scenarios, plans that differ."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from dataset.generate import generate
+from dataset.jobs import plan_jobs, run_job
+from dataset.record import RECORDED
+from dataset.schema import SCHEMA_VERSION, row_schema
+from scenarios.route_file import read_routes
+from tests.dataset.gen_helpers import LIMIT, TINY, tiny_dataset
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _shard_rows(out: Path) -> pa.Table:
+    manifest = json.loads((out / "meta/manifest.json").read_text())
+    return pa.concat_tables(pq.read_table(out / s["path"]) for s in manifest["shards"])
+
+
+def test_layout_and_summary(tiny):
+    out, summary = tiny
+    assert summary["status"] == "complete" and summary["failed"] == []
+    assert summary["scenarios"] == LIMIT
+    info = json.loads((out / "meta/info.json").read_text())
+    manifest = json.loads((out / "meta/manifest.json").read_text())
+    assert info["schema_version"] == manifest["schema_version"] == SCHEMA_VERSION
+    assert info["fps"] == 2 and info["sim_fps"] == 20
+    assert set(info["cameras"]) == set(TINY.cameras)
+    k = np.array(info["cameras"]["CAM_FRONT"]["K"])
+    assert k.shape == (3, 3) and k[0, 2] == 32.0 and k[1, 2] == 16.0
+    assert not (out / "parts").exists()
+    rows = sum(s["rows"] for s in manifest["shards"])
+    assert rows == manifest["total_rows"] == info["total_rows"] == summary["samples"] > 0
+    for s in manifest["shards"]:
+        p = out / s["path"]
+        assert p.parent.name == s["split"] and pq.ParquetFile(p).metadata.num_rows == s["rows"]
+    scen = pq.read_table(out / "meta/scenarios.parquet").to_pylist()
+    assert [r["scenario_id"] for r in scen] == sorted(
+        (r["scenario_id"] for r in scen), key=lambda s: [r["scenario_id"] for r in scen].index(s))
+    assert {r["split"] for r in scen} <= {"train", "val", "test"}
+    assert sum(r["frames"] for r in scen) == rows
+    table = _shard_rows(out)
+    assert table.schema.equals(row_schema(TINY.cameras, TINY.lidar))
+    assert table.column("index").to_pylist() == list(range(rows))
+
+
+def test_every_field_round_trips(tiny, routes_xml):
+    """A job run again gives exactly the rows its shard holds (all columns but the global
+    index, which the packer assigns)."""
+    out, _ = tiny
+    job = plan_jobs(read_routes(routes_xml), routes_xml.stem)[1]
+    res = run_job(job, TINY)
+    table = _shard_rows(out)
+    mask = pa.compute.equal(table.column("scenario_id"), job.scenario_id)
+    stored = table.filter(mask).drop_columns(["index"])
+    assert res.table.num_rows == stored.num_rows > 0
+    assert res.table.drop_columns(["index"]).equals(stored)
+    if res.meta["termination"] == RECORDED:
+        assert res.table.num_rows == int(TINY.record_s * 2)
+    ts = res.table.column("timestamp").to_numpy()
+    assert np.allclose(ts, 0.5 * np.arange(len(ts)), atol=1e-4)
+    lidar = res.table.column("lidar")[0].values.flatten().to_numpy().reshape(-1, 4)
+    assert len(lidar) > 100 and np.all(np.linalg.norm(lidar[:, :3], axis=1) <= 85.0 + 1e-3)
+    assert all(len(s) > 0 for s in res.table.column("text_decision").to_pylist())
+
+
+def test_same_seed_same_checksums_other_seed_differs(tiny, routes_xml, tmp_path):
+    out, _ = tiny
+    again = tmp_path / "again"
+    tiny_dataset(again, routes_xml)
+    sums = [s["sha256"] for s in json.loads((out / "meta/manifest.json").read_text())["shards"]]
+    assert sums == [s["sha256"] for s in
+                    json.loads((again / "meta/manifest.json").read_text())["shards"]]
+    other = tmp_path / "other"
+    tiny_dataset(other, routes_xml, replace(TINY, seed=1))
+    assert sums != [s["sha256"] for s in
+                    json.loads((other / "meta/manifest.json").read_text())["shards"]]
+
+
+def test_resume_after_kill_mid_scenario_equals_uninterrupted(tiny, routes_xml, tmp_path):
+    out, _ = tiny
+    cfg = tmp_path / "tiny.json"
+    cfg.write_text(json.dumps(TINY.to_dict()))
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "dataset.generate", "--routes", str(routes_xml), "--out",
+           str(killed), "--config", str(cfg), "--workers", "1", "--limit", str(LIMIT)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    parts = killed / "parts"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (parts.is_dir() and any(parts.glob("*.parquet"))):
+        time.sleep(0.05)
+    time.sleep(0.3)  # into the next scenario
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = list(parts.glob("*.parquet"))
+    assert 1 <= len(done) < LIMIT, "the kill must land after one scenario and before the end"
+    assert not (killed / "meta/manifest.json").exists()
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"({len(done)} done before)" in r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["status"] == "complete"
+    a = json.loads((out / "meta/manifest.json").read_text())
+    b = json.loads((killed / "meta/manifest.json").read_text())
+    assert a == b
+
+
+def test_failing_scenario_is_reported_retried_and_the_rest_go_on(routes_xml, tmp_path):
+    routes = read_routes(routes_xml)
+    r0 = routes[0]
+    x, y, z, yaw = r0.scenarios[0].trigger_point
+    bad = replace(r0.scenarios[0], trigger_point=(x, y, z, yaw + 180.0))  # facing the wrong way
+    routes = [replace(r0, scenarios=[bad, *r0.scenarios[1:]])]
+    log = io.StringIO()
+    summary = generate(routes, "tiny", tmp_path / "ds", TINY, workers=1, limit=2, stream=log)
+    assert [f["scenario_id"] for f in summary["failed"]] == [f"{r0.id}.00.{bad.type}"]
+    assert "off the route" in summary["failed"][0]["error"]
+    assert log.getvalue().count("failed (attempt") == 2  # tried, then retried once
+    assert summary["scenarios"] == 1 and summary["samples"] > 0
+    info = json.loads((tmp_path / "ds/meta/info.json").read_text())
+    assert info["failures"][0]["seed"] == summary["failed"][0]["seed"]
+
+
+def test_resume_with_another_config_is_refused(tiny, routes_xml):
+    out, _ = tiny
+    with pytest.raises(SystemExit, match="jpeg_quality: 90 -> 50"):
+        tiny_dataset(out, routes_xml, replace(TINY, jpeg_quality=50))
+
+
+def test_complete_dataset_is_not_regenerated(tiny, routes_xml):
+    out, _ = tiny
+    before = (out / "meta/manifest.json").stat().st_mtime_ns
+    again = tiny_dataset(out, routes_xml)
+    assert again["status"] == "complete already"
+    assert (out / "meta/manifest.json").stat().st_mtime_ns == before

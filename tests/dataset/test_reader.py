@@ -1,0 +1,98 @@
+"""ClipDataset: items match the shards, clips stay inside their scenario, reduced decoding,
+multi-worker DataLoader, plain pyarrow access, clear errors."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+from torch.utils.data import DataLoader
+
+from dataset.reader import ClipDataset, decode_jpeg, reduced_flag
+from dataset.record import encode_jpeg
+from tests.dataset.gen_helpers import TINY
+
+
+def _split_table(out, split):
+    manifest = json.loads((out / "meta/manifest.json").read_text())
+    import pyarrow as pa
+
+    return pa.concat_tables(pq.read_table(out / s["path"]) for s in manifest["shards"]
+                            if s["split"] == split)
+
+
+def test_item_matches_the_shard_row(tiny):
+    out, _ = tiny
+    ds = ClipDataset(out, "train")
+    table = _split_table(out, "train")
+    assert len(ds) == table.num_rows
+    i = len(ds) - 1
+    item = ds[i]
+    w, h = TINY.resolution
+    assert item["images"].shape == (2, 3, 3, h, w) and item["images"].dtype == torch.uint8
+    row = table.slice(i, 1).to_pylist()[0]
+    assert item["index"].item() == row["index"]
+    assert item["final_decision"].item() == row["final_decision"]
+    assert item["light_hazard"].item() == int(row["light_hazard"])
+    assert item["ego_speed_kmh"].item() == pytest.approx(row["ego_speed_kmh"])
+    assert np.allclose(item["waypoints"].numpy(), np.array(row["waypoints"]))
+    assert np.allclose(item["target_point"].numpy(), np.array(row["target_point"]))
+    current = decode_jpeg(row["CAM_BACK"])
+    assert torch.equal(item["images"][1, -1], torch.from_numpy(current))
+
+
+def test_clips_stay_in_their_scenario(tiny):
+    out, _ = tiny
+    ds = ClipDataset(out, "train", frames=3)
+    ep, fr = ds.labels["episode_index"], ds.labels["frame_index"]
+    for i in range(len(ds)):
+        rows = ds.clip_rows(i)
+        assert rows[-1] == i and np.all(ep[rows] == ep[i]) and np.all(np.diff(rows) >= 0)
+        assert rows[0] == max(i - 2, i - fr[i])
+    first = int(np.flatnonzero(fr == 0)[0])
+    clip = ds[first]["images"]
+    assert torch.equal(clip[:, 0], clip[:, 2])  # the first frame repeated
+
+
+def test_reduced_decoding_matches_size():
+    im = np.zeros((384, 704, 3), np.uint8)
+    im[:, 352:] = (255, 0, 0)
+    data = encode_jpeg(im, 95)
+    assert reduced_flag((704, 384), (176, 96)) == cv2.IMREAD_REDUCED_COLOR_4
+    assert reduced_flag((704, 384), (200, 100)) == cv2.IMREAD_COLOR
+    small = decode_jpeg(data, reduced_flag((704, 384), (176, 96)), (176, 96))
+    odd = decode_jpeg(data, cv2.IMREAD_COLOR, (200, 100))
+    assert small.shape == (3, 96, 176) and odd.shape == (3, 100, 200)
+    assert small[0, 50, 170] > 200 and small[0, 50, 5] < 30  # red on the right, RGB order
+
+
+def test_dataloader_with_workers_sees_every_row_once(tiny):
+    out, _ = tiny
+    ds = ClipDataset(out, "train", size=(32, 16), lidar=False)
+    seen = []
+    for batch in DataLoader(ds, batch_size=3, num_workers=2, shuffle=True,
+                            generator=torch.Generator().manual_seed(0)):
+        assert batch["images"].shape[1:] == (2, 3, 3, 16, 32)
+        seen += batch["index"].tolist()
+    assert sorted(seen) == sorted(ds.labels["index"].tolist())
+
+
+def test_lidar_of_the_current_frame(tiny):
+    out, _ = tiny
+    ds = ClipDataset(out, "train", lidar=True)
+    pts = ds[0]["lidar"]
+    assert pts.ndim == 2 and pts.shape[1] == 4 and len(pts) > 100
+
+
+def test_errors_name_the_problem(tiny, tmp_path):
+    out, _ = tiny
+    with pytest.raises(ValueError, match="camera 'CAM_FRONT_LEFT' is not in the dataset"):
+        ClipDataset(out, "train", cameras=("CAM_FRONT_LEFT",))
+    with pytest.raises(ValueError, match="no shard of split 'eval'"):
+        ClipDataset(out, "eval")
+    with pytest.raises(FileNotFoundError, match="not a complete dataset"):
+        ClipDataset(tmp_path, "train")
