@@ -35,6 +35,8 @@ BATCH_ROWS = 32
 """Rows per streamed batch (six 1600x900 JPEGs a row: a few tens of MB a batch)."""
 READ_ERRORS = (pa.ArrowException, OSError, ValueError, KeyError)
 """What a corrupt or truncated Parquet file raises on reading (a finding, not a crash)."""
+_ENTRY = {"path": str, "split": str, "rows": int, "bytes": int, "sha256": str, "scenarios": list}
+"""The fields of a manifest shard entry and their JSON types."""
 MAX_ROW_PROBLEMS = 5
 """Per shard and kind of row problem, the rows reported one by one (the rest are counted)."""
 
@@ -201,29 +203,32 @@ def _check_batch(batch, cams: list[str], meta: _Meta, split: str, seen: np.ndarr
 
 def _check_shard(root: Path, entry: dict, meta: _Meta, seen: np.ndarray, report: Report
                  ) -> None:
-    rel = str(entry.get("path"))
-    path = root / rel
+    rel = entry["path"]
+    parts = Path(rel).parts
+    if len(parts) != 3 or parts[0] != "data" or ".." in parts:
+        report.add(rel, "not a path data/<split>/<file>: not checked")
+        return
+    path, split = root / rel, parts[1]  # the directory names the split
     if not path.is_file():
         report.add(rel, "listed in the manifest but missing")
         return
     report.shards += 1
-    split = Path(rel).parent.name  # the directory names the split
-    if Path(rel).parent != Path("data") / str(entry.get("split")):
-        report.add(rel, f"manifest split {entry.get('split')!r} does not match its directory")
+    if entry["split"] != split:
+        report.add(rel, f"manifest split {entry['split']!r} does not match its directory")
     size = path.stat().st_size
-    if size != entry.get("bytes"):
-        report.add(rel, f"{size} bytes, manifest says {entry.get('bytes')} (truncated?)")
+    if size != entry["bytes"]:
+        report.add(rel, f"{size} bytes, manifest says {entry['bytes']} (truncated?)")
     digest = _sha256(path)
-    if digest != entry.get("sha256"):
-        report.add(rel, f"sha256 {digest} does not match the manifest's {entry.get('sha256')}")
+    if digest != entry["sha256"]:
+        report.add(rel, f"sha256 {digest} does not match the manifest's {entry['sha256']}")
     try:
         pf = pq.ParquetFile(path)
     except READ_ERRORS as e:
         report.add(rel, f"not a readable Parquet file ({e})")
         return
-    if pf.metadata.num_rows != entry.get("rows"):
+    if pf.metadata.num_rows != entry["rows"]:
         report.add(rel, f"Parquet metadata has {pf.metadata.num_rows} rows, manifest says "
-                        f"{entry.get('rows')}")
+                        f"{entry['rows']}")
     sch = pf.schema_arrow
     if meta.features is not None:
         got = _normalised(schema.features(sch))
@@ -248,11 +253,29 @@ def _check_shard(root: Path, entry: dict, meta: _Meta, seen: np.ndarray, report:
         report.add(rel, f"unreadable after {read} rows ({e})")
     rows.close()
     report.rows += read
-    if read != entry.get("rows"):
-        report.add(rel, f"read {read} rows, manifest says {entry.get('rows')}")
-    if ids != set(entry.get("scenarios", ())):
+    if read != entry["rows"]:
+        report.add(rel, f"read {read} rows, manifest says {entry['rows']}")
+    if ids != set(entry["scenarios"]):
         report.add(rel, f"scenarios {sorted(ids)} differ from the manifest's "
-                        f"{sorted(entry.get('scenarios', ()))}")
+                        f"{sorted(entry['scenarios'])}")
+
+
+
+def _manifest_shards(manifest: dict, report: Report) -> list[dict]:
+    """The well-formed shard entries of the manifest (the others are reported)."""
+    shards = manifest.get("shards")
+    if not isinstance(shards, list):
+        report.add("meta/manifest.json", "no shards list")
+        return []
+    good = []
+    for k, e in enumerate(shards):
+        bad = [n for n, t in _ENTRY.items() if not isinstance(e, dict)
+               or not isinstance(e.get(n), t) or isinstance(e.get(n), bool)]
+        if bad:
+            report.add("meta/manifest.json", f"shard entry {k}: {bad} missing or mistyped")
+        else:
+            good.append(e)
+    return good
 
 
 def validate(root: Path) -> Report:
@@ -263,10 +286,13 @@ def validate(root: Path) -> Report:
         _check_info(info, meta, report)
     _check_scenarios(root, info, meta, report)
     manifest = _load_json(root / "meta" / "manifest.json", report, root)
-    shards = manifest.get("shards", []) if manifest is not None else []
+    shards = _manifest_shards(manifest, report) if manifest is not None else []
     if manifest is not None:
-        meta.total_rows = int(manifest.get("total_rows", 0))
-        listed = sum(int(e.get("rows", 0)) for e in shards)
+        total = manifest.get("total_rows")
+        if not isinstance(total, int) or total < 0:
+            report.add("meta/manifest.json", f"total_rows {total!r} is not a count")
+        meta.total_rows = total if isinstance(total, int) and total > 0 else 0
+        listed = sum(e["rows"] for e in shards)
         if listed != meta.total_rows:
             report.add("meta/manifest.json", f"total_rows {meta.total_rows}, shards list {listed}")
         if info is not None and info.get("total_rows") != meta.total_rows:
@@ -275,7 +301,7 @@ def validate(root: Path) -> Report:
     seen = np.zeros(meta.total_rows, bool)
     for entry in shards:
         _check_shard(root, entry, meta, seen, report)
-    listed_paths = {str(e.get("path")) for e in shards}
+    listed_paths = {e["path"] for e in shards}
     for path in sorted((root / "data").glob("*/shard-*.parquet")):
         rel = path.relative_to(root).as_posix()
         if rel not in listed_paths:

@@ -152,3 +152,15 @@ def test_missing_and_unlisted_shards(ds, capsys):
     assert problems_with(s, "data/train/shard-00007.parquet", "not in the manifest")
     assert problems_with(s, "data/extra", "not in info.json's splits")
     assert s["shards"] == 3 and s["rows"] == TOTAL - 4
+
+
+def test_malformed_manifest_entries_are_reported_and_skipped(ds, capsys):
+    manifest = ds / "meta" / "manifest.json"
+    m = json.loads(manifest.read_text())
+    m["shards"][0]["rows"] = "8"
+    m["shards"][1]["path"] = "../outside.parquet"
+    manifest.write_text(json.dumps(m))
+    s = run(ds, capsys)
+    assert problems_with(s, "meta/manifest.json", "shard entry 0: ['rows']")
+    assert problems_with(s, "../outside.parquet", "not a path data/<split>/<file>")
+    assert s["shards"] == 2
