@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 FONT = cv2.FONT_HERSHEY_SIMPLEX
-BLACK, GREY, LIGHT, WHITE = (0, 0, 0), (110, 110, 110), (225, 225, 225), (255, 255, 255)
+BLACK, GREY, LIGHT = (0, 0, 0), (110, 110, 110), (225, 225, 225)
 PALETTE = ((180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148),
            (75, 86, 140))
 """Series colours (BGR), matplotlib's first tab colours."""
