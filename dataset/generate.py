@@ -192,7 +192,7 @@ def generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateCo
     return {"out": str(out), "status": "complete", **summary, "failed": list(failed.values()),
             "new_samples": progress.samples, "wall_s": round(dt, 2),
             "samples_per_s": round(progress.samples / dt, 2) if dt > 0 else None,
-            "sim_s_per_job_wall_s": round(sim_s / wall_s, 2) if wall_s else None,
+            "sim_s_total": round(sim_s, 2),
             "peak_rss_gib_per_worker": round(peak / 2**30, 3)}
 
 
