@@ -47,16 +47,21 @@ def reduced_flag(stored: tuple[int, int], size: tuple[int, int] | None) -> int:
     return cv2.IMREAD_COLOR
 
 
-def decode_jpeg(data: bytes, flag: int = cv2.IMREAD_COLOR,
-                size: tuple[int, int] | None = None) -> np.ndarray:
-    """JPEG bytes -> (3, H, W) uint8 RGB; decoded with `flag` (`reduced_flag`), then resized
-    to `size` (width, height) px when it still differs."""
+def decode_jpeg(data: bytes, flag: int = cv2.IMREAD_COLOR, size: tuple[int, int] | None = None,
+                out: np.ndarray | None = None) -> np.ndarray:
+    """JPEG bytes -> (3, H, W) uint8 RGB (into `out` when given); decoded with `flag`
+    (`reduced_flag`), then resized to `size` (width, height) px when it still differs. The
+    planes come from cv2.split (contiguous copies), far cheaper than a transposing copy."""
     im = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
     if im is None:
         raise ValueError("JPEG does not decode")
     if size is not None and (im.shape[1], im.shape[0]) != tuple(size):
         im = cv2.resize(im, size, interpolation=cv2.INTER_AREA)
-    return cv2.cvtColor(im, cv2.COLOR_BGR2RGB).transpose(2, 0, 1)
+    if out is None:
+        out = np.empty((3, *im.shape[:2]), np.uint8)
+    b, g, r = cv2.split(im)
+    out[0], out[1], out[2] = r, g, b
+    return out
 
 
 class ClipDataset(Dataset):
@@ -150,14 +155,18 @@ class ClipDataset(Dataset):
         if not -len(self) <= i < len(self):
             raise IndexError(f"index {i} out of range for {len(self)} samples")
         i = int(i) % len(self)
-        views: list[list[np.ndarray]] = [[] for _ in self.cameras]
-        for r in self.clip_rows(i):
+        rows = self.clip_rows(i)
+        w, h = self.size or (self.info["cameras"][self.cameras[0]]["width"],
+                             self.info["cameras"][self.cameras[0]]["height"])
+        images = np.empty((len(self.cameras), len(rows), 3, h, w), np.uint8)
+        for k, r in enumerate(rows):
             shard, group, row = self.where[r]
             t = self._group(int(shard), int(group))
             for v, cam in enumerate(self.cameras):
-                views[v].append(decode_jpeg(t.column(cam)[int(row)].as_py(), self.flag, self.size))
+                decode_jpeg(t.column(cam)[int(row)].as_py(), self.flag, self.size,
+                            images[v, k])
         item = {n: torch.tensor(a[i]) for n, a in self.labels.items()}
-        item["images"] = torch.from_numpy(np.stack([np.stack(f) for f in views]))
+        item["images"] = torch.from_numpy(images)
         if self.lidar:
             shard, group, row = self.where[i]
             pts = self._group(int(shard), int(group)).column("lidar")[int(row)].values

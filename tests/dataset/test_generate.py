@@ -150,3 +150,11 @@ def test_complete_dataset_is_not_regenerated(tiny, routes_xml):
     again = tiny_dataset(out, routes_xml)
     assert again["status"] == "complete already"
     assert (out / "meta/manifest.json").stat().st_mtime_ns == before
+
+
+def test_generated_dataset_validates(tiny, capsys):
+    from dataset.validate import main as validate
+
+    out, _ = tiny
+    assert validate([str(out)]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["ok"] is True
