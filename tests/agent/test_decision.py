@@ -1,0 +1,84 @@
+import math
+
+import numpy as np
+import torch
+
+import agent.decision
+import expert.cot
+from agent.decision import final_decisions, make_cot, predicted_cots
+from agent.heads import COT_CLASS_HEADS
+from expert.config import ExpertConfig
+from expert.cot import AheadDecision, FinalDecision
+from sim.types import LightState, RoadOption
+
+
+def _outputs(b: int = 1, **classes: int) -> dict[str, torch.Tensor]:
+    """Network outputs whose argmax is class 0 for every head except `classes`."""
+    out = {}
+    for h in COT_CLASS_HEADS:
+        logits = torch.zeros(b, h.classes)
+        logits[:, classes.get(h.name, 0)] = 5.0
+        out[h.name] = logits
+    out |= {k: torch.zeros(b) for k in ("ego_speed_kmh", "ahead_rel_speed_kmh",
+                                         "ahead_distance_m")}
+    out["junction_distance_m"] = torch.full((b,), 50.0)
+    out["waypoints"] = torch.zeros(b, 10, 2)
+    return out
+
+
+def _inputs(b: int = 1, command: RoadOption = RoadOption.LANEFOLLOW, ego_kmh: float = 40.0):
+    return {"ego_speed_kmh": torch.full((b,), ego_kmh), "command": torch.full((b,), int(command)),
+            "target_point": torch.tensor([[30.0, 0.0]] * b),
+            "speed_limit_kmh": torch.full((b,), 50.0)}
+
+
+def test_the_decision_is_the_experts_decide():
+    assert agent.decision.decide is expert.cot.decide
+
+
+def test_predicted_red_light_hazard_brakes():
+    out = _outputs(light_hazard=1, light_state=int(LightState.RED))
+    final, speed = final_decisions(out, _inputs())
+    assert final.tolist() == [FinalDecision.BRAKE] and speed.tolist() == [0.0]
+    cot = predicted_cots(out, _inputs())[0]
+    assert cot.light_hazard and cot.light_state == LightState.RED
+
+
+def test_no_hazard_drives_at_the_speed_limit_and_turns_cautiously_in_a_junction():
+    final, speed = final_decisions(_outputs(), _inputs())
+    assert final.tolist() == [FinalDecision.SPEED_LIMIT] and speed.tolist() == [50.0]
+    final, speed = final_decisions(_outputs(junction=1), _inputs(command=RoadOption.LEFT))
+    assert final.tolist() == [FinalDecision.CAUTIOUS_TURN]
+    assert speed.tolist() == [ExpertConfig().cautious_turn_kmh]
+
+
+def test_ahead_prediction_is_used_only_when_an_ahead_vehicle_exists():
+    out = _outputs(ahead_exists=1, ahead_decision=int(AheadDecision.FOLLOW_AHEAD))
+    out["ahead_rel_speed_kmh"] = torch.tensor([-10.0])
+    out["ahead_distance_m"] = torch.tensor([20.0])
+    cot = predicted_cots(out, _inputs(ego_kmh=40.0))[0]
+    assert cot.final_decision == FinalDecision.FOLLOW_AHEAD
+    assert math.isclose(cot.ahead_speed_kmh, 30.0) and math.isclose(cot.ahead_ttc_s, 7.2)
+    assert cot.target_speed_kmh == expert.cot.ahead_target_kmh(
+        AheadDecision.FOLLOW_AHEAD, 50.0, 30.0, 20.0)
+    out["ahead_exists"] = torch.tensor([[5.0, 0.0]])
+    assert predicted_cots(out, _inputs())[0].final_decision == FinalDecision.SPEED_LIMIT
+
+
+def test_direct_variant_takes_the_argmax_of_its_decision_head():
+    out = {"final_decision": torch.tensor([[0.0, 0, 0, 0, 0, 3], [0, 2, 0, 0, 0, 0]]),
+           "waypoints": torch.zeros(2, 10, 2)}
+    final, speed = final_decisions(out, _inputs(2))
+    assert final.tolist() == [FinalDecision.BRAKE, FinalDecision.FOLLOW_AHEAD]
+    assert np.isnan(speed).all()
+
+
+def test_make_cot_decides_from_labels():
+    base = dict(light_hazard=0, light_state=0, stop_sign_hazard=1, collision_hazard=0,
+                collision_actor=0, junction=0, junction_distance_m=math.inf, command=4,
+                ahead_exists=0, ahead_decision=0, path_class=0, ego_speed_kmh=20.0,
+                speed_limit_kmh=30.0, ahead_distance_m=math.inf, ahead_speed_kmh=0.0,
+                ahead_rel_speed_kmh=0.0, ahead_ttc_s=math.inf, waypoints=np.zeros((10, 2)),
+                target_point=np.array([30.0, 0.0]))
+    assert make_cot(base).final_decision == FinalDecision.BRAKE
+    assert make_cot(base | {"stop_sign_hazard": 0}).target_speed_kmh == 30.0
