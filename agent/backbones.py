@@ -97,7 +97,9 @@ def _light_video(cfg: AgentConfig) -> nn.Module:
 class VideoSwinT(nn.Module):
     """The paper's backbone: torchvision's Video Swin-T (`swin3d_t`, C=768, stride 32) without
     its classification head; the temporal axis of its last stage is averaged. Pretrained
-    weights (torchvision's Swin3D_T Kinetics-400 state dict) come only from a local file."""
+    weights (torchvision's Swin3D_T Kinetics-400 state dict) come only from a local file.
+    Needs the extra `video` (torchvision 0.28.0, the release matching torch 2.13.0); with the
+    CPU build of torch install torchvision's CPU wheel too (PyPI's needs the CUDA build)."""
 
     def __init__(self, pretrained_path: str | None):
         super().__init__()

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from agent.heads import COT_CLASS_HEADS
 from expert.cot import (
     AheadDecision,
     CollisionActor,
@@ -28,6 +29,7 @@ from expert.cot import (
 from sim.types import LightState, RoadOption
 
 DECISION_INPUTS = ("ego_speed_kmh", "command", "target_point", "speed_limit_kmh")
+CLASS_NAMES = frozenset(h.name for h in COT_CLASS_HEADS)
 
 
 def make_cot(v: Mapping[str, Any]) -> CoT:
@@ -63,8 +65,7 @@ def predicted_cots(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.T
     regressions as predicted (ahead speed = ego speed + relative speed); `inputs` holds
     DECISION_INPUTS as (B,) / (B, 2) tensors."""
     b = out["waypoints"].shape[0]
-    values = {k: t.argmax(dim=1) if t.dim() == 2 and k != "waypoints" else t
-              for k, t in out.items()}
+    values = {k: t.argmax(dim=1) if k in CLASS_NAMES else t.float() for k, t in out.items()}
     values |= {k: inputs[k] for k in DECISION_INPUTS}
     rows = [{k: v[i].detach().cpu().numpy() for k, v in values.items()} for i in range(b)]
     for r in rows:

@@ -51,12 +51,13 @@ class WaypointGRU(nn.Module):
         """token (B, d), ego_speed_kmh (B,), command (B,) RoadOption ints, target_point (B, 2)
         ego frame m -> waypoints (B, n, 2) ego frame m."""
         onehot = F.one_hot(command.long().clamp(min=0), N_COMMANDS).to(token.dtype)
-        h = self.init(torch.cat([token, (ego_speed_kmh / SPEED_SCALE_KMH).unsqueeze(1).to(
-            token.dtype), onehot, target_point.to(token.dtype)], dim=1))
-        wp = torch.zeros_like(target_point, dtype=token.dtype)
+        speed = (ego_speed_kmh / SPEED_SCALE_KMH).unsqueeze(1).to(token.dtype)
+        tp = target_point.to(token.dtype)
+        h = self.init(torch.cat([token, speed, onehot, tp], dim=1))
+        wp = torch.zeros_like(tp)
         out = []
         for _ in range(self.n):
-            h = self.cell(torch.cat([wp, target_point.to(token.dtype)], dim=1), h)
+            h = self.cell(torch.cat([wp, tp], dim=1), h)
             wp = wp + self.out(h)
             out.append(wp)
         return torch.stack(out, dim=1)

@@ -1,0 +1,51 @@
+"""Run folders: the model as a plain state_dict (`model.pt`) next to its JSON config
+(`config.json`), and the training state for resuming (`train_state.pt`: optimizer, schedule,
+epoch). Everything loads with `torch.load(..., weights_only=True)`; files are written to a
+temporary name and renamed, so a killed run never leaves a torn checkpoint."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from agent.config import AgentConfig
+from agent.model import DriveCoTAgent
+
+MODEL_FILE, CONFIG_FILE, STATE_FILE = "model.pt", "config.json", "train_state.pt"
+
+
+def _save(obj: Any, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def save_model(run: Path, model: nn.Module, cfg: AgentConfig) -> None:
+    run.mkdir(parents=True, exist_ok=True)
+    (run / CONFIG_FILE).write_text(json.dumps(cfg.to_dict(), indent=1))
+    _save(model.state_dict(), run / MODEL_FILE)
+
+
+def load_model(run: Path, map_location: str | torch.device = "cpu") -> DriveCoTAgent:
+    """The model of a run folder, in eval mode. Its backbone is built without pretrained
+    weights (the state_dict holds them all)."""
+    cfg = AgentConfig.from_file(run / CONFIG_FILE)
+    model = DriveCoTAgent(AgentConfig.from_dict(cfg.to_dict() | {"pretrained_path": None}))
+    model.load_state_dict(torch.load(run / MODEL_FILE, map_location=map_location,
+                                     weights_only=True))
+    return model.eval()
+
+
+def save_train_state(run: Path, state: dict[str, Any]) -> None:
+    _save(state, run / STATE_FILE)
+
+
+def load_train_state(run: Path, map_location: str | torch.device = "cpu"
+                     ) -> dict[str, Any] | None:
+    path = run / STATE_FILE
+    return torch.load(path, map_location=map_location, weights_only=True) if path.exists() else None

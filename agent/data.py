@@ -1,0 +1,17 @@
+"""Where the agent's command-line tools get their samples: the dataset reader's clips."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from torch.utils.data import Dataset
+
+
+def open_split(data: Path, split: str, n_frames: int) -> Dataset:
+    """The clips (batch contract of agent.model.MODEL_INPUTS and the label fields) of one split
+    of the dataset folder `data`, read by `dataset.reader.ClipDataset`."""
+    try:
+        from dataset.reader import ClipDataset
+    except ImportError as e:
+        raise SystemExit(f"the dataset reader (dataset/reader.py) is not available: {e}") from e
+    return ClipDataset(data, split=split, frames=n_frames)

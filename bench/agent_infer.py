@@ -1,0 +1,80 @@
+"""DriveCoT-Agent inference speed on a CPU: batch 1, six views x 3 frames, one thread, the full
+step (network forward, the CoT record built from the predictions and the expert's `decide`).
+
+`cpu-small` at its resolution (128x224) and `paper` at 384x704 (null when torchvision, the
+extra `video`, is not installed). Random weights and images: speed does not depend on them.
+Prints one JSON object as its last line: cpu_small_fps, paper_fps (median over the timed
+steps), parameter counts, device.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import importlib.util
+import json
+import platform
+import time
+
+import numpy as np
+import torch
+
+from agent.config import get_config
+from agent.decision import final_decisions
+from agent.model import DriveCoTAgent, count_parameters
+
+
+def fps(name: str, steps: int) -> tuple[float, int]:
+    """(median steps per second, parameter count) of config `name` over `steps` timed steps."""
+    cfg = get_config(name)
+    model = DriveCoTAgent(cfg).eval()
+    images = torch.randint(0, 256, (1, cfg.n_views, cfg.n_frames, 3, *cfg.image_hw),
+                           dtype=torch.uint8)
+    inputs = {"ego_speed_kmh": torch.tensor([40.0]), "command": torch.tensor([4]),
+              "target_point": torch.tensor([[30.0, 0.0]]), "speed_limit_kmh": torch.tensor([50.0])}
+    times = []
+    with torch.inference_mode():
+        for i in range(steps + 2):  # two warm-up steps
+            t0 = time.perf_counter()
+            out = model(images, inputs["ego_speed_kmh"], inputs["command"],
+                        inputs["target_point"])
+            final_decisions(out, inputs)
+            if i >= 2:
+                times.append(time.perf_counter() - t0)
+    return 1.0 / float(np.median(times)), count_parameters(model)
+
+
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next(line.split(":", 1)[1].strip() for line in f
+                        if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.machine()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--steps", type=int, default=50, help="timed steps of cpu-small")
+    ap.add_argument("--paper-steps", type=int, default=3, help="timed steps of paper")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    small_fps, small_params = fps("cpu-small", args.steps)
+    paper_fps, paper_params = (fps("paper", args.paper_steps)
+                               if importlib.util.find_spec("torchvision") else (None, None))
+    print(json.dumps({
+        "cpu_small_fps": round(small_fps, 1),
+        "paper_fps": None if paper_fps is None else round(paper_fps, 3),
+        "cpu_small_params": small_params, "paper_params": paper_params,
+        "cpu_small_hw": list(get_config("cpu-small").image_hw),
+        "paper_hw": list(get_config("paper").image_hw),
+        "device": f"cpu, 1 thread ({cpu_name()}), torch {torch.__version__}",
+    }))
+
+
+if __name__ == "__main__":
+    main()
