@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     model = load_model(args.run, device).to(device)
-    loader = DataLoader(open_split(args.data, args.split, model.cfg.n_frames),
+    loader = DataLoader(open_split(args.data, args.split, model.cfg.n_frames, model.cfg.image_hw),
                         batch_size=args.batch_size, num_workers=args.workers)
     print(json.dumps(evaluate(model, loader, device) | {"split": args.split,
                                                           "run": str(args.run)}))

@@ -5,8 +5,8 @@ A clip is the sample's current frame and the T-1 before it at 2 Hz, from the sam
 (the earliest frames of a scenario repeat its first frame). At construction the label columns
 of the split are read once (small); images are read per item, only the row groups holding the
 clip's frames and only the camera columns, and decoded with OpenCV (at 1/2, 1/4 or 1/8 scale
-straight from the JPEG when `size` is such a fraction of the stored size, which is much faster
-than decoding and resizing).
+straight from the JPEG down to the smallest such fraction not below `size`, then resized: far
+cheaper than decoding at full size).
 
 An item (the default collate stacks items with a batch dim in front):
   "images" uint8 (V, T, 3, H, W) RGB, V cameras in `cameras` order, the current frame last;
@@ -39,11 +39,12 @@ _REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_RE
 
 
 def reduced_flag(stored: tuple[int, int], size: tuple[int, int] | None) -> int:
-    """The cv2.imdecode flag that decodes a JPEG of `stored` (width, height) px straight at
-    `size` when that is 1/2, 1/4 or 1/8 of it; full size otherwise."""
-    for k, flag in _REDUCED.items():
-        if size is not None and stored[0] == size[0] * k and stored[1] == size[1] * k:
-            return flag
+    """The cv2.imdecode flag that decodes a JPEG of `stored` (width, height) px at the
+    smallest of 1/8, 1/4, 1/2 of it that is still at least `size` (the rest is a resize);
+    full size when `size` is None or larger."""
+    for k in (8, 4, 2):
+        if size is not None and stored[0] >= size[0] * k and stored[1] >= size[1] * k:
+            return _REDUCED[k]
     return cv2.IMREAD_COLOR
 
 

@@ -63,7 +63,8 @@ def test_reduced_decoding_matches_size():
     im[:, 352:] = (255, 0, 0)
     data = encode_jpeg(im, 95)
     assert reduced_flag((704, 384), (176, 96)) == cv2.IMREAD_REDUCED_COLOR_4
-    assert reduced_flag((704, 384), (200, 100)) == cv2.IMREAD_COLOR
+    assert reduced_flag((704, 384), (224, 128)) == cv2.IMREAD_REDUCED_COLOR_2
+    assert reduced_flag((704, 384), (800, 100)) == cv2.IMREAD_COLOR
     small = decode_jpeg(data, reduced_flag((704, 384), (176, 96)), (176, 96))
     odd = decode_jpeg(data, cv2.IMREAD_COLOR, (200, 100))
     assert small.shape == (3, 96, 176) and odd.shape == (3, 100, 200)
