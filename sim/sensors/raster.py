@@ -8,8 +8,10 @@ Per camera:
 2. faces (boxes' quads, lamp and sign octagons): one vectorised pass transforms every face of
    the scene into the camera frame, drops back faces and faces outside the frustum or beyond
    `far_m`, clips the few that cross the near plane (z = NEAR_M, Sutherland-Hodgman) or leave a
-   wide guard band, projects them and fills them far to near (painter's order by each object's
-   footprint distance, then by part rank) with `cv2.fillConvexPoly`;
+   wide guard band, projects them, skips those that the largest faces painted after them
+   cover completely (`hidden_faces`: most of a street's facades and what stands behind them)
+   and fills the rest far to near (painter's order by each object's footprint distance, then
+   by part rank) with `cv2.fillConvexPoly`;
 3. depth (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids
    come from the same pass;
 4. the weather (`sim.sensors.weather.Look`): the light is applied while drawing (ambient on
@@ -20,6 +22,7 @@ Per camera:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -60,7 +63,7 @@ class _SpecConst:
     row_all_ground: int  # first row from which every pixel is ground
     row_mip: int  # rows [row_ground, row_mip) use the low-res texture
     haze_rows: tuple[int, int]
-    haze_alpha: np.ndarray  # (rows, W, 1) float32 blend towards the horizon colour
+    haze_weights: tuple[np.ndarray, np.ndarray]  # (rows, W) float32 1 - a, a: blend to horizon
 
 
 CACHE_SIZE = 64  # entries per cache of per-spec / per-look constants
@@ -100,8 +103,8 @@ def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
     far_rows = np.flatnonzero((mask & (depth > haze0)).any(1))
     h0, h1 = (int(far_rows[0]), int(far_rows[-1]) + 1) if len(far_rows) else (r_g, r_g)
     a = np.clip((depth[h0:h1] - haze0) / (far_m - haze0), 0.0, 1.0) * mask[h0:h1]
-    sc = _SpecConst(K, depth, mask, r_g, r_a, r_mip, (h0, h1),
-                    (0.85 * a).astype(np.float32)[..., None])
+    a = (0.85 * a).astype(np.float32)
+    sc = _SpecConst(K, depth, mask, r_g, r_a, r_mip, (h0, h1), (1.0 - a, a))
     return _remember(_SPEC_CACHE, (spec, far_m), sc)
 
 
@@ -191,9 +194,21 @@ def clip_rect(poly_px: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray
 
 
 # ---- the rasteriser -----------------------------------------------------------------------
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _extrinsics(spec: CameraSpec) -> np.ndarray:
+    """spec.extrinsics(), cached (read-only)."""
+    e = spec.extrinsics()
+    e.flags.writeable = False
+    return e
+
+
 def world_to_camera(scene: Scene, spec: CameraSpec) -> np.ndarray:
     """(4, 4) world -> camera optical frame for this scene's ego pose."""
-    return spec.extrinsics() @ np.linalg.inv(scene.ego_to_world())
+    e2w = scene.ego_to_world()  # rigid: its inverse is the transpose and a shift
+    w2e = np.eye(4)
+    w2e[:3, :3] = e2w[:3, :3].T
+    w2e[:3, 3] = -w2e[:3, :3] @ e2w[:3, 3]
+    return _extrinsics(spec) @ w2e
 
 
 def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray, W: int,
@@ -209,70 +224,134 @@ def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndar
     return out
 
 
+@dataclass(frozen=True)
+class ProjectedFaces:
+    """The n drawable faces of a camera: face (n,) indices into the scene's FaceSet; pts
+    (n, P, 2) int32 fixed-point (SHIFT bits) pixel polygons, P >= K, padded by repeating the
+    last vertex; nv (n,) int64 real vertex counts; depth (n,) optical depth m; box (4, n)
+    pixel bounding boxes (rows u min, u max, v min, v max); area (n,) px^2 projected areas
+    (unclipped: only a ranking)."""
+
+    face: np.ndarray
+    pts: np.ndarray
+    nv: np.ndarray
+    depth: np.ndarray
+    box: np.ndarray
+    area: np.ndarray
+
+
 def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray, K: np.ndarray,
                    W: int, H: int, far_m: float, min_area_px: float, gvis: np.ndarray,
-                   detail_m: float):
-    """Visible faces of `fs` in the camera: (face index (n,), list of pixel polygons (k, 2)
-    int32 fixed point (SHIFT bits) or None, optical depth (n,) of each)."""
-    idx = np.flatnonzero(gvis[fs.group])
-    front = np.einsum("ij,ij->i", cam_w[None] - fs.center[idx], fs.normal[idx]) > 0
-    idx = idx[front]
-    if len(idx) == 0:
-        return idx, [], np.zeros(0)
+                   detail_m: float) -> ProjectedFaces:
+    """The faces of `fs` in visible groups (gvis (G,) bool) that face the camera, touch the
+    frustum and are big and near enough, projected (clipped at the near plane and the guard
+    band where they cross it). Works vertex-major ((k, n) arrays), so that reductions over a
+    face's k vertices run over the leading axis."""
     k = fs.verts.shape[1]
-    v = (fs.verts[idx].reshape(-1, 3) @ R.T + t).reshape(-1, k, 3)  # (n, k, 3)
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    idx = np.flatnonzero(gvis[fs.group])
+    front = fs.normal[idx] @ cam_w > fs.offset[idx]
+    idx = idx[front]
+    vt = fs.verts[idx].transpose(1, 0, 2)  # (k, n, 3)
+    x, y, z = (vt @ R[j] + t[j] for j in range(3))  # (k, n) camera frame
     tx = (W / 2 + 2) / K[0, 0]
     ty = (H / 2 + 2) / K[1, 1]
     # out-codes: a face is culled when all its vertices are out on the same side
     code = ((z < NEAR_M) * np.uint8(1) | (z > far_m) * np.uint8(2) | (x > z * tx) * np.uint8(4)
             | (-x > z * tx) * np.uint8(8) | (y > z * ty) * np.uint8(16)
             | (-y > z * ty) * np.uint8(32))
-    keep = np.bitwise_and.reduce(code, axis=1) == 0
-    near = (np.bitwise_or.reduce(code, axis=1) & 1) != 0
-    idx, v, z, near = idx[keep], v[keep], z[keep], near[keep]
-    if len(idx) == 0:
-        return idx, [], np.zeros(0)
+    keep = np.bitwise_and.reduce(code, axis=0) == 0
+    near = (np.bitwise_or.reduce(code[:, keep], axis=0) & 1) != 0
+    idx, x, y, z = idx[keep], x[:, keep], y[:, keep], z[:, keep]
     zc = np.maximum(z, NEAR_M)
-    u = v[..., 0] * (K[0, 0] / zc) + K[0, 2]
-    w = v[..., 1] * (K[1, 1] / zc) + K[1, 2]
-    depth = z.mean(1)
-    bad = near | (np.abs(u - W / 2).max(1) > GUARD) | (np.abs(w - H / 2).max(1) > GUARD)
+    u = x * (K[0, 0] / zc) + K[0, 2]
+    w = y * (K[1, 1] / zc) + K[1, 2]
+    depth = z.mean(0)
+    box = np.array([u.min(0), u.max(0), w.min(0), w.max(0)])  # (4, n)
+    bad = near | (np.abs(box - [[W / 2], [W / 2], [H / 2], [H / 2]]) > GUARD).any(0)
     # drop faces smaller than min_area_px (lamps: a tenth of it) unless they need clipping
-    area = 0.5 * np.abs((u * np.roll(w, -1, 1) - np.roll(u, -1, 1) * w).sum(1))
+    area = 0.5 * np.abs((u[:-1] * w[1:] - u[1:] * w[:-1]).sum(0) + u[-1] * w[0] - u[0] * w[-1])
     ok = bad | (area >= np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px))
     ok &= ~fs.detail[idx] | (depth < detail_m)
-    if not ok.all():
-        idx, v, u, w, depth, bad = idx[ok], v[ok], u[ok], w[ok], depth[ok], bad[ok]
+    idx, depth, bad, box, area = idx[ok], depth[ok], bad[ok], box[:, ok], area[ok]
+    x, y, z, u, w = x[:, ok], y[:, ok], z[:, ok], u[:, ok], w[:, ok]
     fix = float(1 << SHIFT)
-    pts = np.empty((len(idx), k, 2), np.int32)
-    pts[..., 0] = u * fix + 0.5
-    pts[..., 1] = w * fix + 0.5
-    if k > 4:  # quads padded to k vertices: pass their 4 real ones
-        polys: list = [a if n == 4 else b for a, b, n in zip(list(pts[:, :4]), list(pts),
-                                                              fs.nverts[idx].tolist(), strict=True)]
-    else:
-        polys = list(pts)
+    nv = fs.nverts[idx].astype(np.int64)
+    clipped: dict[int, np.ndarray] = {}
     lo = np.array([W / 2 - GUARD, H / 2 - GUARD])
     hi = np.array([W / 2 + GUARD, H / 2 + GUARD])
     for i in np.flatnonzero(bad).tolist():
-        p = clip_near(v[i])
-        if len(p) < 3:
-            polys[i] = None
-            continue
-        depth[i] = p[:, 2].mean()
-        q = np.stack([K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]],
-                     -1)
-        q = clip_rect(q, lo, hi)
-        polys[i] = (q * fix + 0.5).astype(np.int32) if len(q) >= 3 else None
-    return idx, polys, depth
+        p = clip_near(np.stack([x[: nv[i], i], y[: nv[i], i], z[: nv[i], i]], 1))
+        if len(p) >= 3:
+            depth[i] = p[:, 2].mean()
+            p = clip_rect(np.stack([K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2],
+                                    K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]], -1), lo, hi)
+        if len(p) >= 3:
+            box[:, i] = p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()
+        clipped[i] = p[:, :2] * fix + 0.5
+    P = max([k] + [len(q) for q in clipped.values()])
+    pts = np.empty((len(idx), P, 2), np.int32)
+    pts[:, :k, 0] = (u * fix + 0.5).T
+    pts[:, :k, 1] = (w * fix + 0.5).T
+    pts[:, k:] = pts[:, k - 1: k]
+    for i, q in clipped.items():
+        nv[i] = len(q)
+        if len(q):
+            pts[i, : len(q)] = q
+            pts[i, len(q):] = pts[i, len(q) - 1]
+    drawn = nv >= 3
+    return ProjectedFaces(idx[drawn], pts[drawn], nv[drawn], depth[drawn], box[:, drawn],
+                      area[drawn])
+
+
+OCCLUDERS = 16  # the largest drawn faces a camera tests every earlier face against
+OCCLUDER_MIN_PX = 64.0  # px^2: smaller faces hide too little to be worth testing
+OCCLUSION_MARGIN_PX = 2.0  # a hidden face stays this far inside its occluder (AA edges)
+
+
+def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
+                 occluders: int = OCCLUDERS) -> np.ndarray:
+    """(n,) bool: faces that painting would overwrite completely, so drawing them can be skipped.
+
+    The faces `pr` (convex polygons) are painted in `order` (n,) on a W x H px image. A face
+    is hidden when the part of its bounding box inside the image (grown by 2 px) lies at
+    least OCCLUSION_MARGIN_PX inside one of the `occluders` largest faces painted after it.
+    Exact for every output (colour, depth and semantics are painted in the same order)."""
+    n = len(pr.face)
+    box = np.ones((5, n))  # rows u min, u max, v min, v max inside the image (+ 2 px), 1
+    np.clip(pr.box, -2.0, [[W + 2.0], [W + 2.0], [H + 2.0], [H + 2.0]], out=box[:4])
+    rank = np.minimum(pr.area, (box[1] - box[0]) * (box[3] - box[2]))
+    occ = np.argsort(-rank, kind="stable")[:occluders]
+    occ = occ[rank[occ] >= OCCLUDER_MIN_PX]
+    if len(occ) == 0:
+        return np.zeros(n, bool)
+    o = pr.pts[occ].transpose(1, 2, 0) * (1.0 / (1 << SHIFT))  # (P, 2, m) px, vertex-major
+    d = np.concatenate([o[1:], o[:1]]) - o
+    ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
+    orient = np.sign((ox * dy - oy * dx).sum(0))
+    ln = np.hypot(dx, dy)
+    edge = ln > 1e-6
+    ln[~edge] = 1.0
+    na, nb = -dy * orient / ln, dx * orient / ln  # (P, m) inward unit edge normals
+    # each edge's half-plane na u + nb v + off >= 0 evaluated at the box corner deepest
+    # outside it: `lin` picks u min / u max / v min / v max / 1 from a box's (5,) row
+    lin = np.zeros((len(na), 5, len(occ)))
+    np.copyto(lin[:, 0], na, where=na > 0)
+    np.copyto(lin[:, 1], na, where=na < 0)
+    np.copyto(lin[:, 2], nb, where=nb > 0)
+    np.copyto(lin[:, 3], nb, where=nb < 0)
+    lin[:, 4] = np.where(edge, -(na * ox + nb * oy), 1e9)  # padding edges always hold
+    inner = (box.T @ lin).min(0)  # (n, m)
+    pos = np.empty(n, np.int64)
+    pos[order] = np.arange(n)
+    return ((inner >= OCCLUSION_MARGIN_PX) & (pos[:, None] < pos[occ][None, :])).any(1)
 
 
 BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
 
 
 def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
-    """Far-to-near sort keys (G,) m for groups seen from `cam_xy` (2,).
+    """Far-to-near sort keys (G,) m for the `visible` (V,) groups seen from `cam_xy` (2,)
+    (other groups' keys are +inf).
 
     Every group's key is the ground distance to its footprint. That orders boxes of similar
     size well but fails for a small object in front of a long facade seen obliquely (the
@@ -280,7 +359,8 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
     ray from the camera to its centre is tested against every visible big footprint: a big
     group the ray crosses before the centre must be drawn after it (key above the big one's),
     one the ray meets beyond the centre before it (key below)."""
-    key = groups.distance(cam_xy)
+    key = np.full(len(groups), np.inf)
+    key[visible] = groups.distance(cam_xy, visible)
     half = groups.half[visible]
     big = half.max(1) > BIG_M
     B, Sg = visible[big], visible[~big]
@@ -308,6 +388,23 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
     return key
 
 
+def painted_faces(scene: Scene, spec: CameraSpec, w2c: np.ndarray, far_m: float,
+                  min_area_px: float, detail_m: float) -> tuple[ProjectedFaces, np.ndarray]:
+    """The faces a camera with world -> camera transform w2c (4, 4) paints (see
+    `render_camera` for far_m, min_area_px and detail_m) and their painter's order (n,):
+    far to near by group (`painter_keys`), then by rank inside a group."""
+    W, H = spec.width, spec.height
+    R, t = w2c[:3, :3], w2c[:3, 3]
+    cam_w = -R.T @ t
+    K = _spec_const(spec, far_m).K
+    fs = scene.faces
+    gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
+    pr = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis, detail_m)
+    fg = fs.group[pr.face]
+    gkey = painter_keys(scene.groups, cam_w[:2], np.unique(fg))
+    return pr, np.lexsort((fs.rank[pr.face], -gkey[fg]))
+
+
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
                   rng: np.random.Generator | None = None, depth: bool = True,
                   semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
@@ -327,7 +424,6 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     K = sc.K
     w2c = world_to_camera(scene, spec)
     R, t = w2c[:3, :3], w2c[:3, 3]
-    cam_w = -R.T @ t
     fog = math.isfinite(look.fog_distance_m) and look.fog_strength > 0
     want_depth = depth or fog
     sheen = look.road_specular > 0
@@ -375,10 +471,8 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         lit += a * (np.asarray(look.sky_bottom_rgb, np.float32) - lit)
         g[:] = lit.astype(np.uint8)
     h0, h1 = sc.haze_rows
-    if h1 > h0:
-        band = rgb[h0:h1].astype(np.float32)
-        band += sc.haze_alpha * (np.asarray(look.sky_bottom_rgb, np.float32) - band)
-        rgb[h0:h1] = band.astype(np.uint8)
+    if h1 > h0:  # ground rows: the sky image there is the horizon colour
+        cv2.blendLinear(rgb[h0:h1], sky[h0:h1], *sc.haze_weights, dst=rgb[h0:h1])
     if sc.row_all_ground > sc.row_ground:  # rows holding both sky and ground
         r0, r1 = sc.row_ground, sc.row_all_ground
         skyp = ~sc.ground_mask[r0:r1]
@@ -389,37 +483,25 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
 
     # ---- faces
     fs = scene.faces
-    gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
-    detail_m = math.inf if look.night else detail_m
-    idx, polys, dvals = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis,
-                                       detail_m)
-    if len(idx):
-        fg = fs.group[idx]
-        gkey = painter_keys(scene.groups, cam_w[:2], np.unique(fg))
-        order = np.lexsort((fs.rank[idx], -gkey[fg])).tolist()
-        cols = fs.rgb[idx]
+    pr, order = painted_faces(scene, spec, w2c, far_m, min_area_px,
+                              math.inf if look.night else detail_m)
+    if len(order):
+        order = order[~hidden_faces(pr, order, W, H)[order]]
+        polys = [pr.pts[i, :n] for i, n in zip(order.tolist(), pr.nv[order].tolist(), strict=True)]
+        face = pr.face[order]
+        cols = fs.rgb[face]
         if look.ambient != 1.0:
-            cols = cols * np.where(fs.emissive[idx], 1.0, look.ambient)[:, None]
-        cols = cols.astype(np.int64).tolist()
+            cols = cols * np.where(fs.emissive[face], 1.0, look.ambient)[:, None]
         line = cv2.LINE_AA if antialias else cv2.LINE_8
         fill = cv2.fillConvexPoly
-        if dep is None and sem is None:
-            for i in order:
-                q = polys[i]
-                if q is not None:
-                    fill(rgb, q, cols[i], line, SHIFT)
-        else:
-            dl = dvals.tolist()
-            cl = fs.cls[idx].tolist()
-            for i in order:
-                q = polys[i]
-                if q is None:
-                    continue
-                fill(rgb, q, cols[i], line, SHIFT)
-                if dep is not None:
-                    fill(dep, q, dl[i], cv2.LINE_8, SHIFT)
-                if sem is not None:
-                    fill(sem, q, cl[i], cv2.LINE_8, SHIFT)
+        for q, col in zip(polys, cols.astype(np.int64).tolist(), strict=True):
+            fill(rgb, q, col, line, SHIFT)
+        if dep is not None:
+            for q, d in zip(polys, pr.depth[order].tolist(), strict=True):
+                fill(dep, q, d, cv2.LINE_8, SHIFT)
+        if sem is not None:
+            for q, cl in zip(polys, fs.cls[face].tolist(), strict=True):
+                fill(sem, q, cl, cv2.LINE_8, SHIFT)
     rgb = apply_look(rgb, dep if fog else None, look, rng)
     return CameraImage(rgb, dep if depth else None, sem if semantic else None)
 

@@ -55,18 +55,19 @@ class FaceSet:
     """F one-sided planar convex faces with K vertices each.
 
     verts (F, K, 3) m world; normal (F, 3) unit, pointing to the side they are seen from;
-    center (F, 3) m; rgb (F, 3) float32 shaded colour; cls (F,) uint8 SemanticClass;
-    group (F,) int64 index into the owning `Groups` (painter's order is by group, then rank);
-    rank (F,) int8 drawing order inside a group; emissive (F,) bool (lamps: not darkened at
-    night); detail (F,) bool: small parts a camera may skip far away (chassis, vehicle lamps
-    by day, tree tops); light (F,) int64 traffic-light id whose state colours the face (-1 none) and
-    lamp (F,) int8 which lamp (0 red, 1 yellow, 2 green); nverts (F,) int8 the real vertex
+    offset (F,) m normal . (a vertex): the face is seen from points p with normal . p > offset;
+    rgb (F, 3) float32 shaded colour; cls (F,) uint8 SemanticClass; group (F,) int64 index
+    into the owning `Groups` (painter's order is by group, then rank); rank (F,) int8 drawing
+    order inside a group; emissive (F,) bool (lamps: not darkened at night); detail (F,)
+    bool: small parts a camera may skip far away (chassis, vehicle lamps by day, tree tops);
+    light (F,) int64 traffic-light id whose state colours the face (-1 none) and lamp (F,)
+    int8 which lamp (0 red, 1 yellow, 2 green); nverts (F,) int8 the real vertex
     count (faces padded to a larger K repeat their last vertex).
     """
 
     verts: np.ndarray
     normal: np.ndarray
-    center: np.ndarray
+    offset: np.ndarray
     rgb: np.ndarray
     cls: np.ndarray
     group: np.ndarray
@@ -82,7 +83,7 @@ class FaceSet:
 
     @staticmethod
     def empty(k: int) -> FaceSet:
-        return FaceSet(np.zeros((0, k, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+        return FaceSet(np.zeros((0, k, 3)), np.zeros((0, 3)), np.zeros(0),
                        np.zeros((0, 3), np.float32), np.zeros(0, np.uint8),
                        np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros(0, bool),
                        np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0, np.int8),
@@ -142,12 +143,15 @@ class Groups:
         sph = np.concatenate([(lo + hi) / 2, np.linalg.norm(hi - lo, axis=1)[:, None] / 2], 1)
         return Groups(self.xy, self.yaw, self.half, sph)
 
-    def distance(self, p: np.ndarray) -> np.ndarray:
-        """Ground distance (G,) m from the point p (2,) to each footprint (0 inside)."""
-        d = p[None, :2] - self.xy
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
-        a = np.abs(d[:, 0] * c + d[:, 1] * s) - self.half[:, 0]
-        b = np.abs(-d[:, 0] * s + d[:, 1] * c) - self.half[:, 1]
+    def distance(self, p: np.ndarray, sel: np.ndarray | None = None) -> np.ndarray:
+        """Ground distance (G,) m from the point p (2,) to each footprint (0 inside); with
+        `sel` (n,) group indices, to those footprints only ((n,))."""
+        xy, yaw, half = (self.xy, self.yaw, self.half) if sel is None else (
+            self.xy[sel], self.yaw[sel], self.half[sel])
+        d = p[None, :2] - xy
+        c, s = np.cos(yaw), np.sin(yaw)
+        a = np.abs(d[:, 0] * c + d[:, 1] * s) - half[:, 0]
+        b = np.abs(-d[:, 0] * s + d[:, 1] * c) - half[:, 1]
         return np.hypot(np.maximum(a, 0.0), np.maximum(b, 0.0))
 
 
@@ -220,7 +224,7 @@ def _faceset(verts, normal, rgb, cls, group, rank, emissive, detail, rep) -> Fac
         v = np.broadcast_to(np.asarray(v, dtype), (n,))
         return np.repeat(v, rep) if rep > 1 else v.copy()
 
-    return FaceSet(verts=verts, normal=normal, center=verts.mean(1),
+    return FaceSet(verts=verts, normal=normal, offset=np.einsum("ij,ij->i", normal, verts[:, 0]),
                    rgb=np.asarray(rgb, np.float32), cls=per_face(cls, np.uint8),
                    group=per_face(group, np.int64), rank=per_face(rank, np.int8),
                    emissive=per_face(emissive, bool), detail=per_face(detail, bool),

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
 from sim.actors import ActorTable
 from sim.sensors.camera import DEFAULT_RIG, CameraSpec, rig
 from sim.sensors.raster import (
+    SHIFT,
     SKY_DEPTH_M,
+    ProjectedFaces,
     clip_near,
+    hidden_faces,
+    painted_faces,
     render_camera,
     render_rig,
     world_to_camera,
@@ -259,3 +264,45 @@ def test_back_camera_sees_behind_and_rendering_is_pure(world) -> None:
     assert z[0] == pytest.approx(7.75)
     assert a.semantic[v, u] == SemanticClass.VEHICLE
     assert a.depth[v, u] == pytest.approx(7.75, abs=0.3)
+
+
+def _projected(polys: list[list[tuple[float, float]]]) -> ProjectedFaces:
+    """Faces given as pixel quads (u, v) for `hidden_faces` (only pts, box and area matter)."""
+    px = np.array(polys, float)
+    u, v = px[..., 0], px[..., 1]
+    area = 0.5 * np.abs((u * np.roll(v, -1, 1) - np.roll(u, -1, 1) * v).sum(1))
+    n = len(px)
+    return ProjectedFaces(np.arange(n), (px * (1 << SHIFT) + 0.5).astype(np.int32),
+                          np.full(n, 4), np.ones(n),
+                          np.array([u.min(1), u.max(1), v.min(1), v.max(1)]), area)
+
+
+def test_hidden_faces_need_a_later_face_covering_them() -> None:
+    big = [(10, 10), (300, 10), (300, 180), (10, 180)]
+    inside = [(50, 50), (80, 50), (80, 80), (50, 80)]
+    across = [(290, 50), (320, 50), (320, 80), (290, 80)]  # crosses the big face's edge
+    off = [(200, 150), (400, 150), (400, 178), (200, 178)]  # inside where it is in the image
+    pr = _projected([inside, across, off, big, inside])
+    hidden = hidden_faces(pr, np.arange(5), 352, 192)
+    assert hidden.tolist() == [True, False, False, False, False]  # the last one: painted after
+    big_w = [(10, 10), (360, 10), (360, 180), (10, 180)]  # beyond the right border
+    assert hidden_faces(_projected([off, big_w]), np.arange(2), 352, 192).tolist() == [
+        True, False]
+
+
+def test_hidden_faces_leave_no_visible_pixel(world) -> None:
+    """On a map scene with a wall ahead and a car behind it, every face the cull skips is
+    overdrawn completely (an id buffer painted in the same order keeps none of its pixels),
+    and the cull skips the car."""
+    scene = _scene(world, [(8.0, 0.0, 1.0, 30.0, 6.0, 71), (20.0, 0.0, 4.5, 2.0, 1.5, 72)])
+    skipped = 0
+    for spec in rig(352, 192):
+        pr, order = painted_faces(scene, spec, world_to_camera(scene, spec), 120.0, 1.5, 35.0)
+        ids = np.full((spec.height, spec.width), -1, np.int32)
+        for i in order.tolist():
+            cv2.fillConvexPoly(ids, pr.pts[i, : pr.nv[i]], i, cv2.LINE_8, SHIFT)
+        hidden = hidden_faces(pr, order, spec.width, spec.height)
+        assert not np.isin(ids, np.flatnonzero(hidden)).any()
+        car = scene.faces.group[pr.face] == len(scene.groups) - 1
+        skipped += int((hidden & car).sum())
+    assert skipped > 0
