@@ -162,12 +162,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--static-video", action="store_true",
                     help="add the static-video copies of collision samples (fine-tuning)")
     ap.add_argument("--no-val", action="store_true", help="skip the val split after each epoch")
+    ap.add_argument("--preload", action="store_true",
+                    help="decode every frame once into memory (fast epochs at small sizes)")
     args = ap.parse_args(argv)
     cfg = _config(args.config, args.set)
-    train_set = open_split(args.data, "train", cfg.n_frames, cfg.image_hw)
+    train_set = open_split(args.data, "train", cfg.n_frames, cfg.image_hw, args.preload)
     if args.static_video:
         train_set = StaticVideoAugment(train_set)
-    val_set = None if args.no_val else open_split(args.data, "val", cfg.n_frames, cfg.image_hw)
+    val_set = None if args.no_val else open_split(args.data, "val", cfg.n_frames, cfg.image_hw,
+                                                     args.preload)
     tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                        workers=args.workers, log_every=args.log_every)
     train(cfg, tcfg, train_set, args.out, val_set,

@@ -70,11 +70,14 @@ class ClipDataset(Dataset):
 
     cameras: camera columns to stack (default: all, in info.json order); size: (width,
     height) px to decode to (default: as stored); lidar: also return the current frame's
-    points; cache_row_groups: row groups (camera bytes) kept per worker."""
+    points; cache_row_groups: row groups (camera bytes) kept per worker; preload: decode every
+    frame once at construction into one (rows, V, 3, H, W) uint8 array (rows x V x 3 x H x W
+    bytes of memory, shared with forked DataLoader workers) so items only gather frames: for
+    training many epochs at a small resolution."""
 
     def __init__(self, root: str | Path, split: str = "train", frames: int = 3,
                  cameras: tuple[str, ...] | None = None, size: tuple[int, int] | None = None,
-                 lidar: bool = False, cache_row_groups: int = 4):
+                 lidar: bool = False, cache_row_groups: int = 4, preload: bool = False):
         self.root = Path(root)
         info_path, manifest_path = self.root / INFO, self.root / MANIFEST
         for p in (info_path, manifest_path):
@@ -117,6 +120,23 @@ class ClipDataset(Dataset):
         self.cache_row_groups = cache_row_groups
         self._files: dict[int, pq.ParquetFile] = {}
         self._cache: OrderedDict[tuple[int, int], pa.Table] = OrderedDict()
+        cam = self.info["cameras"][self.cameras[0]]
+        self.hw = (size[1], size[0]) if size else (cam["height"], cam["width"])
+        self._frames = self._decode_all() if preload else None
+
+    def _decode_all(self) -> np.ndarray:
+        frames = np.empty((len(self), len(self.cameras), 3, *self.hw), np.uint8)
+        for r in range(len(self)):
+            self._decode_row(r, frames[r])
+        self._cache.clear()
+        return frames
+
+    def _decode_row(self, r: int, out: np.ndarray) -> None:
+        """Decode row `r`'s cameras into `out` (V, 3, H, W)."""
+        shard, group, row = self.where[r]
+        t = self._group(int(shard), int(group))
+        for v, cam in enumerate(self.cameras):
+            decode_jpeg(t.column(cam)[int(row)].as_py(), self.flag, self.size, out[v])
 
     @staticmethod
     def _column(table: pa.Table, name: str) -> np.ndarray:
@@ -157,15 +177,12 @@ class ClipDataset(Dataset):
             raise IndexError(f"index {i} out of range for {len(self)} samples")
         i = int(i) % len(self)
         rows = self.clip_rows(i)
-        w, h = self.size or (self.info["cameras"][self.cameras[0]]["width"],
-                             self.info["cameras"][self.cameras[0]]["height"])
-        images = np.empty((len(self.cameras), len(rows), 3, h, w), np.uint8)
-        for k, r in enumerate(rows):
-            shard, group, row = self.where[r]
-            t = self._group(int(shard), int(group))
-            for v, cam in enumerate(self.cameras):
-                decode_jpeg(t.column(cam)[int(row)].as_py(), self.flag, self.size,
-                            images[v, k])
+        if self._frames is not None:
+            images = np.ascontiguousarray(self._frames[rows].swapaxes(0, 1))
+        else:
+            images = np.empty((len(self.cameras), len(rows), 3, *self.hw), np.uint8)
+            for k, r in enumerate(rows):
+                self._decode_row(int(r), images[:, k])
         item = {n: torch.tensor(a[i]) for n, a in self.labels.items()}
         item["images"] = torch.from_numpy(images)
         if self.lidar:

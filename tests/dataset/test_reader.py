@@ -97,3 +97,12 @@ def test_errors_name_the_problem(tiny, tmp_path):
         ClipDataset(out, "eval")
     with pytest.raises(FileNotFoundError, match="not a complete dataset"):
         ClipDataset(tmp_path, "train")
+
+
+def test_preloaded_items_equal_decoded_ones(tiny):
+    out, _ = tiny
+    lazy = ClipDataset(out, "train", size=(32, 16))
+    eager = ClipDataset(out, "train", size=(32, 16), preload=True)
+    for i in (0, len(lazy) // 2, len(lazy) - 1):
+        assert torch.equal(lazy[i]["images"], eager[i]["images"])
+        assert lazy[i]["images"].shape == (2, 3, 3, 16, 32)
