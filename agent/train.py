@@ -28,7 +28,7 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler
 from agent.augment import StaticVideoAugment
 from agent.checkpoint import load_train_state, save_model, save_train_state
 from agent.config import AgentConfig, get_config
-from agent.data import open_split
+from agent.data import open_split, write_dataset_info
 from agent.eval_open import evaluate
 from agent.losses import agent_loss
 from agent.model import DriveCoTAgent, model_inputs
@@ -171,6 +171,7 @@ def main(argv: list[str] | None = None) -> None:
         train_set = StaticVideoAugment(train_set)
     val_set = None if args.no_val else open_split(args.data, "val", cfg.n_frames, cfg.image_hw,
                                                      args.preload)
+    write_dataset_info(args.data, args.out)
     tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                        workers=args.workers, log_every=args.log_every)
     train(cfg, tcfg, train_set, args.out, val_set,

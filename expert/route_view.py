@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from sim.route import Route
+from sim.types import RoadOption
 
 FINE_M = 0.25  # resolution of `point_at` (m)
 INV_FINE = 1.0 / FINE_M
@@ -58,3 +59,27 @@ def to_ego(points: np.ndarray, ego_xy: np.ndarray, ego_heading: float) -> np.nda
     c, s = math.cos(ego_heading), math.sin(ego_heading)
     d = points - ego_xy
     return np.stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c], axis=1)
+
+
+def next_junction(view: RouteView, in_junction: np.ndarray, lookahead_m: float,
+                  half_len_m: float, inside: bool) -> tuple[float, RoadOption]:
+    """Distance (m) from the ego's front to the next junction entry on the route (0 inside one,
+    inf beyond `lookahead_m`) and the command there (else the current point's command).
+    in_junction (M,) bool per route point."""
+    sl = view.span(lookahead_m)
+    route = view.route
+    here = RoadOption(int(route.options[view.i]))
+    if inside:
+        return 0.0, here
+    hits = np.flatnonzero(in_junction[sl])
+    if len(hits) == 0:
+        return math.inf, here
+    j = sl.start + int(hits[0])
+    return (max(float(view.s[j] - view.progress_m) - half_len_m, 0.0),
+            RoadOption(int(route.options[j])))
+
+
+def target_point(view: RouteView, xy: np.ndarray, heading: float, ahead_m: float
+                 ) -> np.ndarray:
+    """The route point `ahead_m` m along the route from the ego, in the ego frame (2,) m."""
+    return to_ego(view.points_at(np.array([view.progress_m + ahead_m])), xy, heading)[0]

@@ -1,0 +1,187 @@
+"""DriveCoT-Agent as a route-runner driver (scenarios.runner's Driver protocol), closed loop:
+cameras -> model -> CoT -> `expert.cot.decide` -> target speed; predicted waypoints -> steering;
+the expert's two PIDs (expert.forecast.pid_control) turn both into throttle / steer / brake.
+
+What the agent sees: the six cameras of its training dataset (their calibration and size from
+the run's `dataset.json`, written by drivecot-train), rendered from the world, passed through
+JPEG at the dataset's quality (the lossy step the training images went through) and decoded
+at the model's resolution; its own speed; the route (the navigation command of the next
+junction and a target point 30 m along it, as the expert's labels define them); the speed
+limit of its lane (from the map, as a driver reads signs). Nothing else of the world.
+
+Every `every_ticks` ticks (default 5: 4 Hz) it renders and runs the model on the clip of the
+current frame and the frames 10 and 20 ticks before (2 Hz, as trained; the earliest frames
+repeat the first one); between inferences it keeps the last prediction, its waypoints moved
+into the current ego frame. The direct-decision variant has no CoT: its decision maps to a
+target speed by `direct_target_kmh`. `last_cot` holds the last predicted CoT (None for the direct
+variant), which run logs and videos show.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from agent.checkpoint import load_model
+from agent.data import DATASET_INFO
+from agent.decision import final_decisions, predicted_cots
+from dataset.reader import decode_jpeg, reduced_flag
+from dataset.record import encode_jpeg
+from dataset.schema import VIEWS
+from expert.config import ExpertConfig
+from expert.cot import CoT, FinalDecision
+from expert.forecast import pid_control
+from expert.pid import PID
+from expert.route_view import RouteView, next_junction, target_point, to_ego
+from sim.ego import EgoConfig
+from sim.map import Map
+from sim.route import Route
+from sim.sensors.camera import CameraSpec, rig
+from sim.sensors.suite import SensorSuite
+
+FRAME_GAP_TICKS = 10  # 2 Hz frames at 20 Hz
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """every_ticks: ticks between inferences (must divide FRAME_GAP_TICKS); threads: torch
+    threads for inference; seed: the rain-streak stream of the rendered cameras."""
+
+    every_ticks: int = 5
+    threads: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.every_ticks < 1 or FRAME_GAP_TICKS % self.every_ticks:
+            raise ValueError(f"DriverConfig: every_ticks {self.every_ticks} must divide "
+                             f"{FRAME_GAP_TICKS}")
+
+
+def direct_target_kmh(decision: FinalDecision, speed_limit_kmh: float, ego_kmh: float,
+                      cfg: ExpertConfig) -> float:
+    """Target speed (km/h) of a direct-variant decision (it predicts no ahead speed): follow
+    holds the current speed, slow down takes a share of it, the rest as the expert."""
+    return {FinalDecision.SPEED_LIMIT: speed_limit_kmh,
+            FinalDecision.FOLLOW_AHEAD: min(ego_kmh, speed_limit_kmh),
+            FinalDecision.SLOW_DOWN: cfg.ahead.slow_down_factor * ego_kmh,
+            FinalDecision.SLOW_APPROACH: cfg.ahead.near_static_target_kmh,
+            FinalDecision.CAUTIOUS_TURN: min(cfg.cautious_turn_kmh, speed_limit_kmh),
+            FinalDecision.BRAKE: 0.0}[decision]
+
+
+def dataset_cameras(run: Path) -> tuple[tuple[CameraSpec, ...], int]:
+    """The training dataset's cameras (in VIEWS order) and JPEG quality, from the run's
+    dataset.json; the default 704x384 rig at quality 90 when the run has none."""
+    path = run / DATASET_INFO
+    if not path.exists():
+        return rig(), 90
+    info = json.loads(path.read_text())
+    cams = info["cameras"]
+    specs = tuple(CameraSpec(cid, **{k: cams[cid][k] for k in (
+        "x", "y", "z", "roll", "pitch", "yaw", "fov", "width", "height")})
+        for cid in VIEWS if cid in cams)
+    return specs, int(info["jpeg_quality"])
+
+
+class CheckpointDriver:
+    """The agent of the run folder `run` (agent.checkpoint) as a driver (module docstring)."""
+
+    name = "agent"
+
+    def __init__(self, run: str | Path, config: DriverConfig | None = None):
+        self.run = Path(run)
+        if self.run.is_file():  # RUN/best.pt or RUN/model.pt: the run is its folder
+            self.run = self.run.parent
+        self.config = config or DriverConfig()
+        self.model = load_model(self.run).eval()
+        self.mcfg = self.model.cfg
+        cams, self.quality = dataset_cameras(self.run)
+        if len(cams) != self.mcfg.n_views:
+            raise ValueError(f"{self.run}: the model takes {self.mcfg.n_views} views, the "
+                             f"dataset has {len(cams)} cameras")
+        self.suite = SensorSuite(cams)
+        h, w = self.mcfg.image_hw
+        self.size = (w, h)
+        self.flag = reduced_flag((cams[0].width, cams[0].height), self.size)
+        self.expert_cfg = ExpertConfig()
+        self.steer_scale = self.expert_cfg.carla_max_steer_rad / EgoConfig().max_steer_rad
+        self.last_cot: CoT | None = None
+        torch.set_num_threads(self.config.threads)
+
+    def reset(self, world_map: Map, route: Route) -> None:
+        self.map = world_map
+        self.view = RouteView(route)
+        self.in_junction = world_map.lanes.junction[route.lanes] >= 0
+        self.lon, self.lat = PID(self.expert_cfg.lon), PID(self.expert_cfg.lat)
+        self.rng = np.random.default_rng(self.config.seed)
+        self.frames: dict[int, np.ndarray] = {}  # tick -> (V, 3, H, W) uint8
+        self.tick = 0
+        self.plan_world: np.ndarray | None = None  # predicted waypoints (10, 2), world frame
+        self.target_kmh = 0.0
+        self.last_cot = None
+
+    def _observe(self, world) -> np.ndarray:
+        obs = self.suite.observe(world, self.rng)
+        h, w = self.mcfg.image_hw
+        out = np.empty((len(self.suite.cameras), 3, h, w), np.uint8)
+        for v, cam in enumerate(self.suite.cameras):
+            decode_jpeg(encode_jpeg(obs[cam.id], self.quality), self.flag, self.size, out[v])
+        return out
+
+    def _infer(self, world, kmh: float, limit_kmh: float) -> None:
+        e = world.ego
+        self.frames[self.tick] = self._observe(world)
+        first = min(self.frames)
+        ticks = [max(self.tick - k * FRAME_GAP_TICKS, first)
+                 for k in range(self.mcfg.n_frames - 1, -1, -1)]
+        self.frames = {t: f for t, f in self.frames.items()
+                       if t > self.tick - (self.mcfg.n_frames - 1) * FRAME_GAP_TICKS - 1}
+        clip = np.stack([self.frames[t] for t in ticks], axis=1)  # (V, T, 3, H, W)
+        junction = world.ego_lane >= 0 and self.map.lanes.junction[world.ego_lane] >= 0
+        half = EgoConfig().length_m / 2
+        _, command = next_junction(self.view, self.in_junction,
+                                   self.expert_cfg.command_lookahead_m, half, bool(junction))
+        tp = target_point(self.view, e.xy, e.heading, self.expert_cfg.target_point_m)
+        inputs = {"ego_speed_kmh": torch.tensor([kmh], dtype=torch.float32),
+                  "command": torch.tensor([int(command)]),
+                  "target_point": torch.tensor(tp[None], dtype=torch.float32),
+                  "speed_limit_kmh": torch.tensor([limit_kmh], dtype=torch.float32)}
+        with torch.inference_mode():
+            out = self.model(torch.from_numpy(clip[None]), inputs["ego_speed_kmh"],
+                             inputs["command"], inputs["target_point"])
+        if self.mcfg.direct_decision:
+            final, _ = final_decisions(out, inputs)
+            self.target_kmh = direct_target_kmh(FinalDecision(int(final[0])), limit_kmh, kmh,
+                                                self.expert_cfg)
+        else:
+            cot = predicted_cots(out, inputs)[0]
+            self.last_cot = cot
+            self.target_kmh = cot.target_speed_kmh
+        wp = out["waypoints"][0].double().numpy()  # (10, 2) ego frame
+        c, s = math.cos(e.heading), math.sin(e.heading)
+        self.plan_world = e.xy + np.stack([wp[:, 0] * c - wp[:, 1] * s,
+                                           wp[:, 0] * s + wp[:, 1] * c], axis=1)
+
+    def step(self, world) -> tuple[float, float, float]:
+        e = world.ego
+        self.view.update(e.xy)
+        kmh = e.speed * 3.6
+        lane = world.ego_lane if world.ego_lane >= 0 else int(self.view.route.lanes[self.view.i])
+        limit_kmh = float(self.map.lanes.speed_limit[lane]) * 3.6
+        if self.tick % self.config.every_ticks == 0 or self.plan_world is None:
+            self._infer(world, kmh, limit_kmh)
+        self.tick += 1
+        ahead = to_ego(self.plan_world, e.xy, e.heading)
+        k = int(np.argmax(ahead[:, 0] > 1.0)) if np.any(ahead[:, 0] > 1.0) else len(ahead) - 1
+        wx, wy = ahead[k]
+        return pid_control(self.lon, self.lat, self.target_kmh, kmh, math.atan2(wy, wx),
+                           self.steer_scale)
+
+
+__all__ = ["CheckpointDriver", "DriverConfig",
+           "dataset_cameras", "direct_target_kmh"]
