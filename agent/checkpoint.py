@@ -17,6 +17,7 @@ from agent.config import AgentConfig
 from agent.model import DriveCoTAgent
 
 MODEL_FILE, CONFIG_FILE, STATE_FILE = "model.pt", "config.json", "train_state.pt"
+BEST_FILE = "best.pt"  # the epoch with the best validation score (else the last one)
 
 
 def _save(obj: Any, path: Path) -> None:
@@ -25,19 +26,31 @@ def _save(obj: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def save_model(run: Path, model: nn.Module, cfg: AgentConfig) -> None:
+def save_model(run: Path, model: nn.Module, cfg: AgentConfig, name: str = MODEL_FILE) -> None:
     run.mkdir(parents=True, exist_ok=True)
     (run / CONFIG_FILE).write_text(json.dumps(cfg.to_dict(), indent=1))
-    _save(model.state_dict(), run / MODEL_FILE)
+    _save(model.state_dict(), run / name)
 
 
-def load_model(run: Path, map_location: str | torch.device = "cpu") -> DriveCoTAgent:
-    """The model of a run folder, in eval mode. Its backbone is built without pretrained
-    weights (the state_dict holds them all)."""
+def run_and_weights(path: str | Path) -> tuple[Path, Path]:
+    """(run folder, weights file) of a run folder (its model.pt) or of a weights file in one
+    (RUN/best.pt); a clear error when neither exists."""
+    path = Path(path)
+    run, weights = (path.parent, path) if path.suffix == ".pt" else (path, path / MODEL_FILE)
+    for p in (weights, run / CONFIG_FILE):
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: no such file (expected a drivecot-train run folder "
+                                    f"or a .pt file inside one)")
+    return run, weights
+
+
+def load_model(path: str | Path, map_location: str | torch.device = "cpu") -> DriveCoTAgent:
+    """The model of a run folder or weights file (`run_and_weights`), in eval mode. Its
+    backbone is built without pretrained weights (the state_dict holds them all)."""
+    run, weights = run_and_weights(path)
     cfg = AgentConfig.from_file(run / CONFIG_FILE)
     model = DriveCoTAgent(AgentConfig.from_dict(cfg.to_dict() | {"pretrained_path": None}))
-    model.load_state_dict(torch.load(run / MODEL_FILE, map_location=map_location,
-                                     weights_only=True))
+    model.load_state_dict(torch.load(weights, map_location=map_location, weights_only=True))
     return model.eval()
 
 

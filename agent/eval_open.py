@@ -1,5 +1,5 @@
-"""Open-loop evaluation (the paper's Table 2) of a trained run on a dataset split:
-`drivecot-eval-open --data DIR --run RUN [--split val]` prints one JSON object."""
+"""Open-loop evaluation (the paper's Table 2) of trained checkpoints on a dataset split:
+`drivecot-eval-open --ckpt RUN/best.pt --data DIR [--split val] [--compare RUN2/best.pt]`."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader
 
-from agent.checkpoint import load_model
+from agent.checkpoint import load_model, run_and_weights
 from agent.data import open_split
 from agent.decision import DECISION_INPUTS, final_decisions
-from agent.metrics import open_loop_table
+from agent.metrics import DECISION_NAMES, PATH_NAMES, open_loop_table
 from agent.model import model_inputs
 
 
@@ -52,20 +52,84 @@ def evaluate(model: nn.Module, loader: DataLoader, device: torch.device) -> dict
                            {a: c[f"gt:{a}"] for a in aspects})
 
 
+PAPER: dict[str, dict] = {
+    "paper DriveCoT-Agent": {
+        "decision_f1": dict(zip(DECISION_NAMES, (0.87, 0.81, 0.75, 0.72, 0.83, 0.84),
+                                strict=True)),
+        "path_accuracy_pct": dict(zip(PATH_NAMES, (87.2, 76.1, 79.8), strict=True))},
+    "paper direct decision": {
+        "decision_f1": dict(zip(DECISION_NAMES, (0.61, 0.59, 0.32, 0.50, 0.31, 0.41),
+                                strict=True)),
+        "path_accuracy_pct": dict(zip(PATH_NAMES, (84.1, 74.2, 75.1), strict=True))}}
+"""The paper's Table 2 (REFERENCE.md section 3), for side-by-side tables."""
+
+
+def macro_f1(table: dict) -> float:
+    """Mean F1 over the decision classes present in a `open_loop_table` result."""
+    vals = [v for v in table["decision_f1"].values() if v is not None]
+    return float(np.mean(vals)) if vals else 0.0
+
+
+def markdown(tables: dict[str, dict], split: str) -> str:
+    """Table 2 with one column per result (ours, then the paper's): F1 per final decision,
+    path accuracy (%) per path class, accuracy per CoT aspect (ours only)."""
+    cols = list(tables) + list(PAPER)
+    allt = tables | PAPER
+
+    def cell(t: dict, group: str, key: str) -> str:
+        v = t.get(group, {}).get(key)
+        if v is None:
+            return "-"
+        if group == "decision_f1":
+            return f"{v:.2f}"
+        return f"{v:.1f}" if group == "path_accuracy_pct" else f"{100 * v:.1f}"
+
+    lines = [f"Open loop, split `{split}`" + "".join(
+        f", {n}: {t['samples']} samples" for n, t in tables.items()), "",
+        "| metric | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    aspects = sorted({a for t in tables.values() for a in t.get("aspect_accuracy", {})})
+    for group, keys, label in (("decision_f1", DECISION_NAMES, "F1 {}"),
+                               ("path_accuracy_pct", PATH_NAMES, "path acc. % {}"),
+                               ("aspect_accuracy", aspects, "accuracy % {}")):
+        for k in keys:
+            lines.append(f"| {label.format(k)} | " + " | ".join(cell(allt[c], group, k)
+                                                                for c in cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    """`drivecot-eval-open --ckpt RUN/best.pt --data DIR [--split val] [--compare RUN2/best.pt
+    ...] [--out FILE.md]`: prints the JSON of every checkpoint and the markdown table, and
+    writes both (FILE.md and FILE.json; default next to the first checkpoint)."""
+    ap = argparse.ArgumentParser(description=main.__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, required=True)
-    ap.add_argument("--run", type=Path, required=True, help="run folder of drivecot-train")
+    ap.add_argument("--ckpt", type=Path, required=True,
+                    help="a run folder of drivecot-train or a .pt file in one (RUN/best.pt)")
+    ap.add_argument("--compare", type=Path, nargs="*", default=[],
+                    help="more checkpoints for the same table")
     ap.add_argument("--split", default="val")
     ap.add_argument("--batch-size", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    model = load_model(args.run, device).to(device)
-    loader = DataLoader(open_split(args.data, args.split, model.cfg.n_frames, model.cfg.image_hw),
-                        batch_size=args.batch_size, num_workers=args.workers)
-    print(json.dumps(evaluate(model, loader, device) | {"split": args.split,
-                                                          "run": str(args.run)}))
+    tables: dict[str, dict] = {}
+    for ckpt in [args.ckpt, *args.compare]:
+        model = load_model(ckpt, device).to(device)
+        loader = DataLoader(open_split(args.data, args.split, model.cfg.n_frames,
+                                       model.cfg.image_hw),
+                            batch_size=args.batch_size, num_workers=args.workers)
+        run, _ = run_and_weights(ckpt)
+        name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"
+        tables[name] = evaluate(model, loader, device) | {"ckpt": str(ckpt)}
+        print(json.dumps(tables[name] | {"split": args.split}))
+    md = markdown(tables, args.split)
+    print(md)
+    out = args.out or run_and_weights(args.ckpt)[0] / f"eval_open_{args.split}.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(md)
+    out.with_suffix(".json").write_text(json.dumps(tables, indent=1))
 
 
 if __name__ == "__main__":

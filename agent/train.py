@@ -2,7 +2,9 @@
 
 AdamW with a cosine schedule over all steps; bf16 autocast on CUDA; DistributedDataParallel
 when started by torchrun (WORLD_SIZE > 1 in the environment). The run folder holds the model
-(`model.pt` + `config.json`, see agent.checkpoint) after every epoch, the training state to
+(`model.pt` + `config.json`, see agent.checkpoint) after every epoch, `best.pt` from the epoch
+with the best validation macro-F1 of the final decisions (the lowest training loss without
+validation), the training state to
 resume from (an existing run folder is resumed), and `metrics.jsonl`: one JSON object per
 logged step ({"epoch", "step", "lr", "samples_per_s", loss terms}) and per epoch
 ({"epoch", "train_loss", "val": Table 2 of agent.metrics when a validation set is given}).
@@ -26,10 +28,10 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from agent.augment import StaticVideoAugment
-from agent.checkpoint import load_train_state, save_model, save_train_state
+from agent.checkpoint import BEST_FILE, load_train_state, save_model, save_train_state
 from agent.config import AgentConfig, get_config
 from agent.data import open_split, write_dataset_info
-from agent.eval_open import evaluate
+from agent.eval_open import evaluate, macro_f1
 from agent.losses import agent_loss
 from agent.model import DriveCoTAgent, model_inputs
 
@@ -75,13 +77,14 @@ def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
     opt = torch.optim.AdamW(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.5 * (1.0 + math.cos(math.pi * min(s, total) / total)))
-    start = 0
+    start, best = 0, -math.inf
     state = load_train_state(run, device)
     if state is not None:
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["schedule"])
         start = int(state["epoch"]) + 1
+        best = float(state.get("best", best))
         log(f"resuming {run} after epoch {start - 1}")
     net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda"
                                   else None) if world > 1 else model
@@ -112,13 +115,19 @@ def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
                     f"loss {row['total']:.4f} ({rate:.1f} samples/s)")
         if rank == 0:
             row = {"epoch": epoch, "train_loss": sum(losses) / max(len(losses), 1)}
+            score = -row["train_loss"]
             if val_set is not None:
                 row["val"] = evaluate(model, DataLoader(val_set, batch_size=tcfg.batch_size,
                                                         num_workers=tcfg.workers), device)
+                score = macro_f1(row["val"])
             _append(metrics, row)
             save_model(run, model, cfg)
+            if score > best:
+                best = score
+                save_model(run, model, cfg, BEST_FILE)
             save_train_state(run, {"model": model.state_dict(), "optimizer": opt.state_dict(),
-                                   "schedule": sched.state_dict(), "epoch": epoch})
+                                   "schedule": sched.state_dict(), "epoch": epoch,
+                                   "best": best})
         if world > 1:
             dist.barrier()
     if world > 1:

@@ -58,3 +58,17 @@ def test_aspect_accuracy_and_table():
 
 def test_names_follow_the_enums():
     assert len(DECISION_NAMES) == len(FinalDecision) and len(PATH_NAMES) == len(PathClass)
+
+
+def test_markdown_puts_ours_beside_the_paper():
+    from agent.eval_open import macro_f1, markdown
+
+    ours = {"decision_f1": {"SpeedLimit": 0.5, "Brake": None}, "samples": 10,
+            "path_accuracy_pct": {"Straight": 90.0}, "aspect_accuracy": {"junction": 0.8}}
+    md = markdown({"run": ours}, "val")
+    assert "| metric | run | paper DriveCoT-Agent | paper direct decision |" in md
+    assert "| F1 SpeedLimit | 0.50 | 0.87 | 0.61 |" in md
+    assert "| F1 Brake | - | 0.84 | 0.41 |" in md
+    assert "| path acc. % Straight | 90.0 | 87.2 | 84.1 |" in md
+    assert "| accuracy % junction | 80.0 | - | - |" in md
+    assert macro_f1(ours) == 0.5
