@@ -77,6 +77,10 @@ class ExpertConfig:
     wpt_gain_s: float = 0.5
     wpt_offset_m: float = 2.0
     target_point_m: float = 30.0  # ours: the target point lies this far along the route
+    # ours: the route is followed from this far before its first point (a straight lead-in,
+    # expert.route_view.with_lead_in), so that an ego parked behind the start merges onto the
+    # lane beside it; below the RouteView search window (40 points) so a normal start is found
+    lead_in_m: float = 30.0
     # sharp turns: capped inside the junction (paper) and, ours, already on the approach so that
     # the ego enters at the capped speed; the command is that of the next junction this close
     cautious_turn_kmh: float = 30.0

@@ -32,10 +32,15 @@ class FinalDecision(IntEnum):
 
 
 class CollisionActor(IntEnum):
+    """What the predicted collision is with: parked cars count as vehicles (as the
+    leaderboard's collision criterion counts them), other static things (props, buildings,
+    poles, trees) as STATIC."""
+
     NONE = 0
     VEHICLE = 1
     PEDESTRIAN = 2
     BICYCLE = 3
+    STATIC = 4
 
 
 class PathClass(IntEnum):
@@ -58,11 +63,12 @@ class CoT:
     """One step's reasoning. Ego frame: x forward, y right (m).
 
     Classification: light_hazard, light_state (of the relevant light), stop_sign_hazard,
-    collision_hazard, collision_actor, junction (ego inside one), command (RoadOption: the
-    command of the next junction on the route within `command_lookahead_m`, else the current
-    one), junction_distance_m (from the ego's front to the next junction entry; 0 inside one,
-    inf when none is near),
-    ahead_exists, ahead_decision, final_decision, path_class.
+    collision_hazard, collision_actor (with collision_actor_id: an actor id, or for a static
+    prop of the map `sim.collisions.static_id` of its index; NONE and -1 when none), junction
+    (ego inside one), command (RoadOption: the command of the next junction on the route within
+    `command_lookahead_m`, else the current one), junction_distance_m (from the ego's front to
+    the next junction entry; 0 inside one, inf when none is near), ahead_exists,
+    ahead_decision, final_decision, path_class.
     Numbers: speeds in km/h, distances m, ahead_ttc_s s (inf when not closing in),
     waypoints (10, 2) and target_point (2,) in the ego frame.
     Perception: every other actor within range: perception_kind (P,) ActorKind, position

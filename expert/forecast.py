@@ -1,6 +1,7 @@
 """Collision forecast: other actors rolled forward with a kinematic bicycle holding their current
-action (acceleration and steering, i.e. curvature), the ego rolled forward by its PID
-controllers following the planned waypoints; boxes tested for overlap at every future frame.
+action (acceleration and steering, i.e. curvature), the map's static props (parked cars,
+buildings, poles, trees) held where they stand, the ego rolled forward by its PID controllers
+following the planned waypoints; boxes tested for overlap at every future frame.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from expert.pid import PID
 from expert.route_view import RouteView
 from sim.ego import EgoConfig, EgoState, bicycle_step
 from sim.geometry import boxes_overlap
+from sim.map import PropKind, Props
 
 MAX_CURVATURE = 0.3  # 1/m: no actor is forecast to turn tighter than this
 BRAKE_PER_U = 5.0  # longitudinal PID output per unit of brake
@@ -30,6 +32,37 @@ class Forecast:
     @property
     def hit(self) -> np.ndarray:
         return self.first_hit >= 0
+
+
+@dataclass(frozen=True)
+class StaticObstacles:
+    """The map's static props as collision boxes. R props: centre `xy` (R, 2) m, `yaw` (R,) rad,
+    `length` / `width` (R,) m (a tree or pole: the square around its trunk circle), `radius`
+    (R,) m of the bounding circle and `parked` (R,) bool (parked cars, which the CoT reports as
+    vehicles)."""
+
+    xy: np.ndarray
+    yaw: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+    radius: np.ndarray
+    parked: np.ndarray
+
+    @staticmethod
+    def of_props(props: Props) -> StaticObstacles:
+        size = np.asarray(props.size, float).reshape(-1, 3)
+        round_ = np.isin(props.kind, (PropKind.TREE, PropKind.POLE))
+        length = size[:, 0]
+        width = np.where(round_, size[:, 0], size[:, 1])
+        return StaticObstacles(np.asarray(props.center, float).reshape(-1, 2),
+                               np.asarray(props.yaw, float), length, width,
+                               0.5 * np.hypot(length, width),
+                               np.asarray(props.kind) == PropKind.PARKED_CAR)
+
+    def within(self, xy: np.ndarray, reach_m: float) -> np.ndarray:
+        """Indices (K,) of the props whose bounding circle comes within `reach_m` m of `xy`."""
+        d2 = (self.xy[:, 0] - xy[0]) ** 2 + (self.xy[:, 1] - xy[1]) ** 2
+        return np.flatnonzero(d2 < (reach_m + self.radius) ** 2)
 
 
 def roll_actors(xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, accel: np.ndarray,

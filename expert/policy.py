@@ -22,12 +22,19 @@ from expert.cot import (
     ahead_target_kmh,
     decide,
 )
-from expert.forecast import pid_control, predict_collisions, roll_actors, roll_ego
+from expert.forecast import (
+    StaticObstacles,
+    pid_control,
+    predict_collisions,
+    roll_actors,
+    roll_ego,
+)
 from expert.formulas import collision_horizon_frames, first_waypoint_distance_m, safety_distance_m
 from expert.hazards import SafetyBox, SignalHazards
 from expert.pid import PID
-from expert.route_view import RouteView, to_ego
+from expert.route_view import RouteView, to_ego, with_lead_in
 from sim.actors import ActorTable
+from sim.collisions import static_id
 from sim.ego import EgoConfig
 from sim.map import Map
 from sim.route import Route
@@ -35,7 +42,8 @@ from sim.types import ActorKind, RoadOption
 
 _ACTOR = {ActorKind.VEHICLE: CollisionActor.VEHICLE,
           ActorKind.PEDESTRIAN: CollisionActor.PEDESTRIAN,
-          ActorKind.BICYCLE: CollisionActor.BICYCLE}
+          ActorKind.BICYCLE: CollisionActor.BICYCLE,
+          ActorKind.STATIC: CollisionActor.STATIC}
 
 
 MOVING_MPS = 0.5
@@ -52,9 +60,11 @@ class Expert:
         self.ego_cfg = ego or EgoConfig()
         self.dt = 1.0 / self.cfg.fps
         self.steer_scale = self.cfg.carla_max_steer_rad / self.ego_cfg.max_steer_rad
+        self.statics = StaticObstacles.of_props(world_map.props)
         self.reset(route)
 
     def reset(self, route: Route) -> None:
+        route = with_lead_in(route, self.cfg.lead_in_m)
         self.view = RouteView(route)
         self.in_junction = self.map.lanes.junction[route.lanes] >= 0  # per route point
         self.lon = PID(self.cfg.lon)
@@ -117,11 +127,10 @@ class Expert:
             waypoints=plan[0], target_point=plan[1], **self._perception(table))
         # collision forecast with the speed the ego would drive without hazards
         _, free_kmh = decide(replace(cot, light_hazard=False, stop_sign_hazard=False), cfg)
-        hit_row = self._forecast(world, table, accel, yaw_rate, free_kmh)
-        if hit_row >= 0:
-            kind = ActorKind(int(table.kind[hit_row]))
-            cot = replace(cot, collision_hazard=True, collision_actor=_ACTOR[kind],
-                           collision_actor_id=int(table.id[hit_row]))
+        hit = self._forecast(world, table, accel, yaw_rate, free_kmh)
+        if hit is not None:
+            cot = replace(cot, collision_hazard=True, collision_actor=hit[0],
+                          collision_actor_id=hit[1])
         final, target_kmh = decide(cot, cfg)
         cot = replace(cot, final_decision=final, target_speed_kmh=target_kmh)
         # control: the first waypoint steers, the target speed drives
@@ -188,10 +197,10 @@ class Expert:
         return accel, yaw
 
     def _forecast(self, world, table: ActorTable, accel: np.ndarray, yaw_rate: np.ndarray,
-                  target_kmh: float) -> int:
-        """Row of the actor the ego is predicted to hit first (-1: none), updating the
-        dangerous-agent streaks."""
-        cfg, e = self.cfg, world.ego
+                  target_kmh: float) -> tuple[CollisionActor, int] | None:
+        """What the ego is predicted to hit first: (its kind, its id: an actor id, or
+        `static_id` of a map prop), None when nothing; updates the dangerous-agent streaks."""
+        cfg, e, ecfg = self.cfg, world.ego, self.ego_cfg
         rel = table.xy[1:] - e.xy
         c, s = math.cos(e.heading), math.sin(e.heading)
         ahead_x = rel[:, 0] * c + rel[:, 1] * s
@@ -203,38 +212,51 @@ class Expert:
         behind = (ahead_x < 0) & same_dir & (np.abs(side_y) < FOLLOWER_LATERAL_M) & (
             table.kind[1:] != ActorKind.PEDESTRIAN)
         rows = 1 + np.flatnonzero(near & ~behind)
-        if len(rows) == 0:
-            self.streak = {}
-            return -1
         frames = collision_horizon_frames(e.speed * 3.6, cfg)
+        # how far the ego can get within the horizon even at full throttle: a thing out of its
+        # reach at every frame needs no rollout of the ego
+        t = self.dt * np.arange(1, frames + 1)
+        ego_reach = e.speed * t + 0.5 * ecfg.accel_max_mps2 * t * t
+        ego_radius = 0.5 * math.hypot(ecfg.length_m, ecfg.width_m)
+        props = self.statics.within(e.xy, float(ego_reach[-1]) + ego_radius)
+        if len(rows) == 0 and len(props) == 0:
+            self.streak = {}
+            return None
         xy, h = roll_actors(table.xy[rows], table.heading[rows], table.speed[rows], accel[rows],
                             yaw_rate[rows], frames, self.dt)
         ids = table.id[rows]
         # the 3 m rule holds for moving dangerous agents: a stopped one only blocks by overlap
         # (otherwise an agent standing within 3 m, e.g. one that stopped for the ego, would
-        # hold the ego forever)
+        # hold the ego forever); static props never move, so they only block by overlap
         dangerous = np.array([self.streak.get(int(i), 0) > cfg.dangerous_after_frames
                               for i in ids], bool) & (table.speed[rows] > MOVING_MPS)
-        inflate = np.where(dangerous, cfg.dangerous_distance_m, 0.0)
-        # an actor the ego cannot reach within the horizon even at full throttle needs no
-        # rollout of the ego: skip it when no actor is within reach
-        t = self.dt * np.arange(1, frames + 1)
-        ego_reach = e.speed * t + 0.5 * self.ego_cfg.accel_max_mps2 * t * t
-        radius = 0.5 * (np.hypot(self.ego_cfg.length_m, self.ego_cfg.width_m) + np.hypot(
-            table.length[rows], table.width[rows])) + inflate
+        st = self.statics
+        n_props = len(props)
+        xy = np.concatenate([xy, np.broadcast_to(st.xy[props, None], (n_props, frames, 2))])
+        h = np.concatenate([h, np.broadcast_to(st.yaw[props, None], (n_props, frames))])
+        length = np.concatenate([table.length[rows], st.length[props]])
+        width = np.concatenate([table.width[rows], st.width[props]])
+        inflate = np.concatenate([np.where(dangerous, cfg.dangerous_distance_m, 0.0),
+                                  np.zeros(n_props)])
+        radius = ego_radius + 0.5 * np.hypot(length, width) + inflate
         gap = np.hypot(*(xy - e.xy).transpose(2, 0, 1)) - radius[:, None] - ego_reach[None]
         if (gap > 0).all():
             self.streak = {}
-            return -1
-        ego_xy, ego_h = roll_ego(e, self.ego_cfg, self.view, self.lon, self.lat, target_kmh,
-                                 frames, self.dt, cfg, self.steer_scale)
-        f = predict_collisions(ego_xy, ego_h, self.ego_cfg.length_m, self.ego_cfg.width_m, xy, h,
-                               table.length[rows], table.width[rows], inflate)
-        self.streak = {int(i): self.streak.get(int(i), 0) + 1 for i in ids[f.hit]}
+            return None
+        ego_xy, ego_h = roll_ego(e, ecfg, self.view, self.lon, self.lat, target_kmh, frames,
+                                 self.dt, cfg, self.steer_scale)
+        f = predict_collisions(ego_xy, ego_h, ecfg.length_m, ecfg.width_m, xy, h, length, width,
+                               inflate)
+        n_rows = len(rows)
+        self.streak = {int(i): self.streak.get(int(i), 0) + 1 for i in ids[f.hit[:n_rows]]}
         if not f.hit.any():
-            return -1
-        first = np.where(f.hit, f.first_hit, np.iinfo(np.int64).max)
-        return int(rows[int(np.argmin(first))])
+            return None
+        k = int(np.argmin(np.where(f.hit, f.first_hit, np.iinfo(np.int64).max)))
+        if k < n_rows:
+            return _ACTOR[ActorKind(int(table.kind[rows[k]]))], int(ids[k])
+        p = int(props[k - n_rows])
+        kind = CollisionActor.VEHICLE if st.parked[p] else CollisionActor.STATIC
+        return kind, static_id(p)
 
     def _perception(self, table: ActorTable) -> dict:
         """Every other actor within the forecast radius, in the ego frame."""

@@ -53,6 +53,25 @@ class RouteView:
         return slice(self.i, min(j + 1, len(self.s)))
 
 
+def with_lead_in(route: Route, lead_in_m: float) -> Route:
+    """`route` with a straight lead-in of `lead_in_m` m (points 1 m apart, along its first
+    heading, with the first point's lane and command) before its first point, so that an ego
+    standing behind the start (a parking spot beside the lane, as ParkingExit places it) is
+    planned onto the route's lane where it stands instead of towards the route's first point.
+    The lead-in's `s` continues the first lane's arc length backwards (negative before 0)."""
+    k = int(lead_in_m)
+    if k <= 0 or len(route) == 0:
+        return route
+    back = np.arange(k, 0, -1, dtype=float)  # k .. 1 m before the first point
+    h0 = float(route.heading[0])
+    pts = route.points[0] - back[:, None] * np.array([math.cos(h0), math.sin(h0)])
+    return Route(points=np.concatenate([pts, route.points]),
+                 options=np.concatenate([np.full(k, route.options[0]), route.options]),
+                 lanes=np.concatenate([np.full(k, route.lanes[0]), route.lanes]),
+                 s=np.concatenate([route.s[0] - back, route.s]),
+                 heading=np.concatenate([np.full(k, h0), route.heading]))
+
+
 def to_ego(points: np.ndarray, ego_xy: np.ndarray, ego_heading: float) -> np.ndarray:
     """World points (N, 2) into the ego frame (x forward, y right), m."""
     c, s = math.cos(ego_heading), math.sin(ego_heading)

@@ -25,12 +25,17 @@ The rules (REFERENCE.md section 4; names of the kinds are the leaderboard's):
   (0.1 m/s) inside it is one infraction.
 - outside_route_lanes: distance driven (m) while the ego's centre is farther from the dense
   route than the route lane's half width plus `off_route_margin_m`; reported once at the end as
-  `value` = percentage of the route length (the multiplier is 1 - value / 100).
-- min_speed_infractions: the route is cut into `min_speed_checkpoints` equal parts by route
-  progress; in each, the ego's mean speed is compared with the mean speed of the moving
-  traffic within `min_speed_radius_m` (non-ego vehicles and bicycles, sampled each tick while
-  any is there). A part where the ego's mean is below the traffic's is one infraction with
-  `value` = 100 * ego mean / traffic mean (multiplier 1 - 0.3 (1 - value / 100)).
+  `value` = percentage of the route length (the multiplier is 1 - value / 100). Not counted
+  while a scenario's `suspends_off_route` is true (see `ScenarioLike`).
+- min_speed_infractions (the leaderboard's MinimumSpeedRouteTest, 4 checkpoints): each tick
+  with any background traffic (non-ego vehicles and bicycles of role 0 or 3, i.e. what
+  `World` keeps around the ego, as CARLA's background activity does; standing ones count,
+  scenario actors do not) adds the ego's speed and the mean speed of all of that traffic.
+  A checkpoint closes once the progress along the route has grown by more than the route
+  length / `min_speed_checkpoints` since the last one; the last one closes at the route's end
+  only when the progress passed `min_speed_last_pct` (95 %) of the route. A closed checkpoint
+  whose `value` = 100 * ego mean / traffic mean (rounded to 0.01) is below 100 is one
+  infraction (multiplier 1 - 0.3 (1 - value / 100)); no traffic sampled counts as 100.
 - yield_emergency_vehicle_infractions (a hook with a fixed rule): an actor with role 2
   (emergency vehicle) on the ego's lane, behind it by 0 to `yield_distance_m` (15 m, lane arc
   length), continuously for more than `yield_time_s` (5 s): one infraction per vehicle.
@@ -122,8 +127,7 @@ class CriteriaConfig:
     stop_box_ahead_m: float = 3.0
     off_route_margin_m: float = 1.0
     min_speed_checkpoints: int = 4
-    min_speed_radius_m: float = 50.0
-    min_speed_traffic_mps: float = 0.1  # traffic slower than this does not count as moving
+    min_speed_last_pct: float = 95.0
     yield_distance_m: float = 15.0
     yield_time_s: float = 5.0
     deviation_m: float = 30.0
@@ -144,7 +148,10 @@ class CriteriaConfig:
 
 
 class ScenarioLike(Protocol):
-    """What the criteria need of a scenario: whether it timed out (the scenario decides)."""
+    """What the criteria need of a scenario: whether it timed out (the scenario decides).
+    A scenario may also have `suspends_off_route` (bool, read each tick; absent: False): true
+    while the off-route distance must not count (the leaderboard's scenarios switch its
+    OutsideRouteLanesTest off so, e.g. ParkingExit while the ego leaves its parking spot)."""
 
     @property
     def timed_out(self) -> bool: ...
@@ -307,9 +314,11 @@ class RouteProgress(Criterion):
     """Route completion, off-route distance and route deviation from the ego's distance to the
     dense route (nearest point in a window ahead of the progress point)."""
 
-    def __init__(self, world, route: Route, cfg: CriteriaConfig) -> None:
+    def __init__(self, world, route: Route, cfg: CriteriaConfig,
+                 scenarios: Sequence[ScenarioLike] = ()) -> None:
         super().__init__()
         self.cfg = cfg
+        self.scenarios = list(scenarios)
         self.points = np.asarray(route.points, float)
         seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
         self.arc = np.concatenate([[0.0], np.cumsum(seg)])
@@ -334,9 +343,14 @@ class RouteProgress(Criterion):
             self.i = max(self.i, lo + j)  # progress only counts on the route
 
     @property
+    def progress_m(self) -> float:
+        """Arc length (m) of the progress point along the route."""
+        return float(self.arc[self.i])
+
+    @property
     def rc_pct(self) -> float:
         """Route completion (%)."""
-        return 100.0 if self.length_m <= 0 else 100.0 * float(self.arc[self.i]) / self.length_m
+        return 100.0 if self.length_m <= 0 else 100.0 * self.progress_m / self.length_m
 
     def end_distance_m(self, world) -> float:
         return float(np.hypot(*(self.points[-1] - np.array([world.ego.x, world.ego.y]))))
@@ -351,7 +365,8 @@ class RouteProgress(Criterion):
         self.prev_xy = xy
         self.driven_m += step
         self._locate(xy)
-        if self.dist_m > self.half_width[self.near] + self.cfg.off_route_margin_m:
+        if self.dist_m > self.half_width[self.near] + self.cfg.off_route_margin_m and not any(
+                getattr(sc, "suspends_off_route", False) for sc in self.scenarios):
             self.off_m += step
         if self.dist_m > self.cfg.deviation_m and not self.deviated:
             self.deviated = True
@@ -373,48 +388,53 @@ class RouteProgress(Criterion):
 
 
 class MinSpeedCriterion(Criterion):
-    """Ego mean speed against nearby moving traffic's mean speed, per route checkpoint."""
+    """Ego mean speed against the background traffic's mean speed, per route checkpoint (the
+    leaderboard's MinimumSpeedRouteTest; rules in the module docstring)."""
+
+    BACKGROUND_ROLES: ClassVar[tuple[int, ...]] = (0, 3)  # background cars and trucks
 
     def __init__(self, progress: RouteProgress, cfg: CriteriaConfig) -> None:
         super().__init__()
         self.progress, self.cfg = progress, cfg
-        k = max(1, cfg.min_speed_checkpoints)
-        self.ego_sum = np.zeros(k)
-        self.traffic_sum = np.zeros(k)
-        self.n = np.zeros(k, np.int64)
+        self.checkpoint_m = progress.length_m / max(1, cfg.min_speed_checkpoints)
+        self.last_m = 0.0  # progress (m) where the last checkpoint closed
         self.part = 0
+        self._reset_sums()
 
-    def _flush(self, world, part: int) -> None:
-        if self.n[part] == 0:
-            return
-        ego = self.ego_sum[part] / self.n[part]
-        traffic = self.traffic_sum[part] / self.n[part]
-        if traffic > 0 and ego < traffic:
-            pct = 100.0 * ego / traffic
-            self.infractions.append(Infraction(
-                MIN_SPEED, float(world.t), _ego_xy(world), (),
-                f"checkpoint {part}: ego {ego:.2f} m/s vs traffic {traffic:.2f} m/s",
-                round(pct, 4)))
+    def _reset_sums(self) -> None:
+        self.ego_sum = 0.0
+        self.traffic_sum = 0.0
+        self.n = 0
+
+    def _close(self, world) -> None:
+        if self.n > 0 and self.traffic_sum > 0:
+            ego, traffic = self.ego_sum / self.n, self.traffic_sum / self.n
+            value = round(100.0 * ego / traffic, 2)
+            if value < 100.0:
+                self.infractions.append(Infraction(
+                    MIN_SPEED, float(world.t), _ego_xy(world), (),
+                    f"checkpoint {self.part}: ego {ego:.2f} m/s vs traffic {traffic:.2f} m/s",
+                    value))
+        self.part += 1
+        self._reset_sums()
 
     def update(self, world, events: Sequence) -> None:
-        k = len(self.n)
-        part = min(int(self.progress.rc_pct / 100.0 * k), k - 1)
-        while self.part < part:
-            self._flush(world, self.part)
-            self.part += 1
+        done_m = self.progress.progress_m
+        if done_m - self.last_m > self.checkpoint_m:
+            self._close(world)
+            self.last_m = done_m
         a = world.actors()
-        e = world.ego
-        d2 = (a.xy[:, 0] - e.x) ** 2 + (a.xy[:, 1] - e.y) ** 2
-        near = ((a.id != 0) & (a.speed > self.cfg.min_speed_traffic_mps)
-                & ((a.kind == ActorKind.VEHICLE) | (a.kind == ActorKind.BICYCLE))
-                & (d2 <= self.cfg.min_speed_radius_m ** 2))
-        if near.any():
-            self.ego_sum[self.part] += e.speed
-            self.traffic_sum[self.part] += float(a.speed[near].mean())
-            self.n[self.part] += 1
+        traffic = ((a.id != 0) & np.isin(a.role, self.BACKGROUND_ROLES)
+                   & ((a.kind == ActorKind.VEHICLE) | (a.kind == ActorKind.BICYCLE)))
+        if traffic.any():
+            self.ego_sum += float(world.ego.speed)
+            self.traffic_sum += float(a.speed[traffic].mean())
+            self.n += 1
 
     def finish(self, world) -> None:
-        self._flush(world, self.part)
+        length = self.progress.length_m
+        if length <= 0 or 100.0 * self.progress.progress_m / length > self.cfg.min_speed_last_pct:
+            self._close(world)
 
 
 class YieldEmergencyCriterion(Criterion):
@@ -500,7 +520,7 @@ class Criteria:
     def build(world, route: Route, scenarios: Sequence[ScenarioLike] = (),
               cfg: CriteriaConfig | None = None) -> Criteria:
         cfg = cfg or CriteriaConfig()
-        progress = RouteProgress(world, route, cfg)
+        progress = RouteProgress(world, route, cfg, scenarios)
         parts: list[Criterion] = [
             progress, CollisionCriterion(cfg), RedLightCriterion(world),
             StopSignCriterion(world, cfg), MinSpeedCriterion(progress, cfg),

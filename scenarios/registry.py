@@ -216,6 +216,11 @@ class Scenario:
                 "trigger_point": [float(x) for x in self.trigger_point],
                 "params": {k: plain(v) for k, v in self.params.items()}}
 
+    @property
+    def suspends_off_route(self) -> bool:
+        """Whether the off-route criterion is off now (scenarios.criteria.ScenarioLike)."""
+        return False
+
     def control_noise(self, rng: np.random.Generator) -> tuple[float, float]:
         """(d_throttle, d_steer) the runner adds to the ego's controls this step."""
         return 0.0, 0.0

@@ -82,6 +82,30 @@ def standing(world, kind: ActorKind, xy: np.ndarray, heading: float,
     return world.scripted.add(kind, xy, ahead, 0.0, world.t, size or (1.0, 1.0, 1.6))
 
 
+ARRIVED_M = 0.05  # a scripted crosser this close to its end point has arrived
+
+
+def retire_arrived(world, crossing: dict[int, np.ndarray]) -> None:
+    """Remove from the world (and from `crossing`: actor id -> end point (2,) m) the crossers
+    made by `World.script_crossing` that have reached their end point, as the leaderboard's
+    crossing scenarios destroy theirs once across (KeepVelocity, then ActorDestroy): left
+    standing where the crossing ends, at the road's edge, a crosser would hold traffic that
+    does not move off beside a pedestrian."""
+    if not crossing:
+        return
+    tab = world.actors()
+    done = []
+    for aid, end in crossing.items():
+        row = np.flatnonzero(tab.id == aid)
+        if len(row) == 0 or np.hypot(*(tab.xy[row[0]] - end)) < ARRIVED_M:
+            done.append(aid)
+    if done:
+        world.walkers.remove(done)
+        world.scripted.remove(done)
+        for aid in done:
+            del crossing[aid]
+
+
 def side_lane(world_map, lane: int, side: str, kinds: tuple[int, ...] = (LaneKind.DRIVING,)
               ) -> int:
     """The nearest same-direction lane on `side` ('left' / 'right') of `lane` whose kind is in

@@ -16,6 +16,7 @@ from scenarios.toolkit import (
     junction_lights,
     lane_offset,
     next_connector,
+    retire_arrived,
     side_lane,
     standing,
 )
@@ -26,7 +27,8 @@ KMH = 1 / 3.6
 
 class _StepOut(Scenario):
     """A walker (or cyclist) waits hidden beside the ego's lane `distance` m past the trigger
-    and, at the trigger, walks straight across the ego's lane to its far edge."""
+    and, at the trigger, walks straight across the ego's lane to 1 m past its far edge, where
+    it leaves the world (`retire_arrived`)."""
 
     PARAMS: ClassVar[dict[str, Any]] = {}
     END_M = 40.0
@@ -53,6 +55,7 @@ class _StepOut(Scenario):
         self.blocker = self.make_blocker(world, bxy[0], float(bh[0]))
         self.actors.append(self.blocker)
         self.walker = -1
+        self.crossing: dict[int, np.ndarray] = {}
 
     def edge_m(self, world, lane: int, s: float) -> float:
         """Distance (m) from the lane centre to where the walker hides."""
@@ -68,6 +71,10 @@ class _StepOut(Scenario):
         self.walker = world.script_crossing(self.crossing_kind(), self.start_xy, self.end_xy,
                                             float(self.p("speed")))
         self.actors.append(self.walker)
+        self.crossing[self.walker] = self.end_xy
+
+    def update(self, world) -> None:
+        retire_arrived(world, self.crossing)
 
 
 @register("DynamicObjectCrossing")
@@ -119,7 +126,8 @@ class PedestrianCrossing(Scenario):
     """A group of pedestrians crosses the first crosswalk on the route after the trigger.
 
     Parameters: count (3), speed ((1.3, 2.0) m/s interval, one draw each), delay_s (0.6 s
-    between walkers). They start at the trigger from the kerb end on the ego's right.
+    between walkers). They start at the trigger from the kerb end on the ego's right and leave
+    the world once across (`retire_arrived`).
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {"count": 3, "speed": (1.3, 2.0), "delay_s": 0.6}
@@ -150,16 +158,22 @@ class PedestrianCrossing(Scenario):
         across = np.array([-axis[1], axis[0]])
         lo, hi = (float(x) for x in self.p("speed"))
         self.speeds = self.rng.uniform(lo, hi, int(self.p("count")))
+        self.crossing: dict[int, np.ndarray] = {}
         for k, v in enumerate(self.speeds):
             off = across * 0.7 * (k - (len(self.speeds) - 1) / 2)
-            self.actors.append(world.script_crossing(
-                ActorKind.PEDESTRIAN, ends[0] + off, ends[1] + off, float(v),
-                k * float(self.p("delay_s"))))
+            aid = world.script_crossing(ActorKind.PEDESTRIAN, ends[0] + off, ends[1] + off,
+                                        float(v), k * float(self.p("delay_s")))
+            self.actors.append(aid)
+            self.crossing[aid] = ends[1] + off
+
+    def update(self, world) -> None:
+        retire_arrived(world, self.crossing)
 
 
 class _AfterTurn(Scenario):
     """Something crosses the ego's exit lane just after the junction when the ego enters the
-    first connector on the route past the trigger."""
+    first connector on the route past the trigger, and leaves the world once across
+    (`retire_arrived`)."""
 
     END_M = 80.0
     kind = ActorKind.BICYCLE
@@ -177,12 +191,15 @@ class _AfterTurn(Scenario):
                             np.array([half, -half]))
         self.start_xy, self.end_xy = a, b
         self.mover = -1
+        self.crossing: dict[int, np.ndarray] = {}
 
     def update(self, world) -> None:
         if self.mover < 0 and world.ego_lane == self.conn:
             self.mover = world.script_crossing(self.kind, self.start_xy, self.end_xy,
                                                float(self.p("speed")))
             self.actors.append(self.mover)
+            self.crossing[self.mover] = self.end_xy
+        retire_arrived(world, self.crossing)
 
 
 @register("VehicleTurningRoute")

@@ -36,7 +36,9 @@ class ParkingExit(Scenario):
     the traffic flow on the ego's target lane, which starts 40 m behind the ego at flow_speed
     (10 m/s).
     Approximation: the flow uses a fixed gap `flow_distance` +-20 % (CARLA's background
-    activity). The parking spot is the nearest parking lane on `direction`'s side.
+    activity). The parking spot is the nearest parking lane on `direction`'s side. As the
+    leaderboard's, the off-route criterion is off until the scenario ends (the ego has left
+    the spot and driven `END_M` past the trigger).
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {
@@ -70,6 +72,10 @@ class ParkingExit(Scenario):
         if len(ok) == 0:
             return s
         return float(cand[ok[np.argmin(np.abs(cand[ok] - s))]])
+
+    @property
+    def suspends_off_route(self) -> bool:
+        return not self.finished
 
     def start_pose(self, world, route) -> tuple[np.ndarray, float]:
         """The parking spot beside the trigger point."""
@@ -212,7 +218,11 @@ class HardBreakRoute(Scenario):
 
     Parameters: distance (20 m ahead of the ego at the trigger), speed (10 m/s before
     braking), brake_after_s (2 s), decel_mps2 (6 m/s^2), stop_duration_s (10 s).
-    Approximation: CARLA brakes the background vehicles ahead; here one lead car is placed.
+    As the leaderboard's (which stops and restarts the background activity's vehicles ahead),
+    the lead is background traffic (role 0: the min-speed criterion counts it), and once it
+    has stood its time it drives on as background traffic does: with a desired speed drawn as
+    traffic draws its own (`TrafficConfig.speed_factor` times its lane's limit).
+    Approximation: one lead car is placed ahead instead of braking the queue already there.
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {
@@ -223,10 +233,11 @@ class HardBreakRoute(Scenario):
     def start(self, world) -> None:
         i = self.route_index_at(self.ego_arc + float(self.p("distance")))
         v = float(self.p("speed"))
-        self.lead = place_on_route(world, self.route, i, v, v_des=v)
+        self.lead = place_on_route(world, self.route, i, v, v_des=v, role=0)
         self.actors.append(self.lead)
         self.stopped_at: float | None = None
         self.pin: tuple[float, int] | None = None
+        self.released = False
 
     def update(self, world) -> None:
         tr, t = world.traffic, world.t - self.t_trigger
@@ -240,6 +251,22 @@ class HardBreakRoute(Scenario):
         elif world.t - self.stopped_at < float(self.p("stop_duration_s")):
             same_lane = int(tr.lane[r]) == self.pin[1]
             tr.override(self.lead, v=0.0, s=self.pin[0] if same_lane else None)
+        else:
+            self._release(world)
+
+    def finish(self, world) -> None:
+        self._release(world)
+        super().finish(world)
+
+    def _release(self, world) -> None:
+        """Let the lead drive on at a background desired speed (once)."""
+        tr = world.traffic
+        r = row_of(tr, self.lead)
+        if self.released or r < 0:
+            return
+        factor = self.rng.uniform(*tr.cfg.speed_factor)
+        tr.set_desired_speed(self.lead, factor * float(world.map.lanes.speed_limit[tr.lane[r]]))
+        self.released = True
 
 
 @register("ControlLoss")

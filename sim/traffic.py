@@ -324,6 +324,17 @@ class Traffic:
             self.n_sliding = max(self.n_sliding, 1)
         return True
 
+    def set_desired_speed(self, aid: int, v_des: float) -> bool:
+        """Set one actor's desired speed (m/s) from now on (a scenario hands an actor it held
+        back to normal driving). False when it is gone."""
+        rows = np.flatnonzero(self.id == aid)
+        if len(rows) == 0:
+            return False
+        r = int(rows[0])
+        self.v_des[r] = v_des
+        self.vcap[r] = min(float(self.lane_vmax[self.lane[r]]), v_des)
+        return True
+
     def maintain(self, center: np.ndarray, count: int, radius_m: float, min_dist_m: float,
                  occupants: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Despawn actors (role 0 or 3) beyond `radius_m` of `center`; spawn up to `count`."""
@@ -504,7 +515,11 @@ class Traffic:
         a conflicting connector within `yield_time_s`. A vehicle that has waited at its line
         longer than `patience_s` outranks everyone (major-road traffic lets it in, so a busy
         road cannot starve a side road). Requesters are served by rank, then by how long they
-        waited; each grant blocks the later requesters it conflicts with.
+        waited; each grant blocks the later requesters it conflicts with, and so does a
+        requester that ran out of patience but is not clear yet: it reserves its movement, so
+        that the conflicting flow is held at its line until the junction has cleared for it
+        (otherwise a steady flow, each vehicle asking before the last has left, would hold it
+        forever).
         """
         lt = self.lt
         conn = self.path[ask, 1]
@@ -523,17 +538,20 @@ class Traffic:
             c_conn = self.path[coming, 1]
             outranked = lt.priority[c_conn][None, :] > rank[:, None]
             free &= ~(lt.conflict[conn][:, c_conn] & outranked).any(axis=1)
-        if not free.any():
+        patient = rank >= PATIENCE_RANK
+        if not (free | patient).any():
             return
-        ask, conn, rank = ask[free], conn[free], rank[free]
         order = np.lexsort((self.wait_since[ask], -rank))
-        granted: list[int] = []
+        blocking: list[int] = []  # connectors granted or reserved in this round
         for r in order.tolist():
             c = conn[r]
-            if granted and lt.conflict[c, granted].any():
+            if blocking and lt.conflict[c, blocking].any():
                 continue
-            self.granted[ask[r]] = True
-            granted.append(c)
+            if free[r]:
+                self.granted[ask[r]] = True
+                blocking.append(c)
+            elif patient[r]:
+                blocking.append(c)
 
     def _advance(self, rows: np.ndarray) -> None:
         """Move actors past their lane end onto the next path lane, or despawn at dead ends."""

@@ -194,20 +194,36 @@ def test_yield_to_emergency_vehicle_rule():
     assert far.infractions == []
 
 
-def test_min_speed_per_checkpoint_against_nearby_traffic():
-    progress = SimpleNamespace(rc_pct=0.0)
-    crit = MinSpeedCriterion(progress, CriteriaConfig(min_speed_checkpoints=4))
-    far = 500.0
-    table = _table([0, 1, 2], [[0, 0], [10, 0], [far, 0]], [0, 10, 30], [0, 0, 0], [0, 0, 0],
-                   [0, 0, 0])
-    ego = SimpleNamespace(x=0.0, y=0.0, speed=5.0)
+def _min_speed_run(parts: list[tuple[float, float, float]], end_m: float,
+                   length_m: float = 400.0) -> list[float | None]:
+    """MinSpeedCriterion (4 checkpoints over `length_m`) on a fake world: for each (from m,
+    to m, ego m/s) the progress grows 1 m per tick at that ego speed; the route ends at
+    `end_m`. Traffic: a background car at 10 m/s near the ego, a standing one 500 m away
+    (both count: mean 5 m/s), a scenario car at 30 m/s and a walker (neither counts)."""
+    progress = SimpleNamespace(progress_m=0.0, length_m=length_m)
+    crit = MinSpeedCriterion(progress, CriteriaConfig())
+    table = _table([0, 1, 2, 3, 4], [[0, 0], [10, 0], [500, 0], [20, 0], [5, 2]],
+                   [0, 10, 0, 30, 1], [0] * 5, [0] * 5, [0, 0, 3, 1, 0],
+                   kind=[ActorKind.VEHICLE] * 4 + [ActorKind.PEDESTRIAN])
+    ego = SimpleNamespace(x=0.0, y=0.0, speed=0.0)
     w = SimpleNamespace(actors=lambda: table, ego=ego, t=0.0)
-    for k in range(100):  # first quarter: ego 5 m/s, traffic 10 m/s -> 50 %
-        progress.rc_pct = k * 0.2
-        crit.update(w, [])
-    ego.speed = 12.0
-    for k in range(100):  # second quarter: ego faster than traffic -> nothing
-        progress.rc_pct = 30 + k * 0.2
-        crit.update(w, [])
+    for lo, hi, v in parts:
+        ego.speed = v
+        for m in np.arange(lo, hi):
+            progress.progress_m = float(m)
+            crit.update(w, [])
+    progress.progress_m = end_m
     crit.finish(w)
-    assert [(x.kind, x.value) for x in crit.infractions] == [(MIN_SPEED, 50.0)]
+    assert all(x.kind == MIN_SPEED for x in crit.infractions)
+    return [x.value for x in crit.infractions]
+
+
+def test_min_speed_checkpoints_against_all_background_traffic():
+    # quarters of 100 m: 2.5 / 5 -> 50 %; 6 / 5 -> none; 4 / 5 -> 80 %; last quarter closes at
+    # the end (96 % > 95 %): 1 / 5 -> 20 %
+    parts = [(0, 101, 2.5), (101, 202, 6.0), (202, 303, 4.0), (303, 384, 1.0)]
+    assert _min_speed_run(parts, 384.0) == [50.0, 80.0, 20.0]
+    # a route that ends before 95 % leaves its last checkpoint open
+    assert _min_speed_run(parts, 370.0) == [50.0, 80.0]
+    # as fast as the traffic's mean (standing background cars included) is no infraction
+    assert _min_speed_run([(0, 400, 5.0)], 400.0) == []

@@ -154,13 +154,18 @@ def test_turning_route_crosser_crosses_exit_after_turn(urban: World, name: str) 
                 mover_xy(w, sc.mover)
             if xy is not None and dist_to_lane(w.map.lanes, sc.exit, xy) < 0.5:
                 seen.setdefault("on_exit", w.t)
+                tab = w.actors()
+                seen["kind"] = int(tab.kind[np.flatnonzero(tab.id == sc.mover)[0]])
+            if xy is None and "on_exit" in seen:
+                seen.setdefault("gone", w.t)
 
     run(urban, sc, route, 260, check=check, cruise=6.0)
     assert seen.get("ego_lane") == sc.conn, "the crosser did not start as the ego turned"
     assert "on_exit" in seen, "the crosser never crossed the exit lane"
     kind = ActorKind.PEDESTRIAN if name.endswith("Pedestrian") else ActorKind.BICYCLE
-    tab = urban.actors()
-    assert int(tab.kind[np.flatnonzero(tab.id == sc.mover)[0]]) == kind
+    assert seen["kind"] == kind
+    assert "gone" in seen, "the crosser did not leave the world once across"
+    assert sc.mover not in urban.actors().id and not sc.crossing
 
 
 # ---- junction vehicles and lights ---------------------------------------------------------

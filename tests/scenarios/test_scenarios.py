@@ -224,14 +224,16 @@ def test_pedestrian_steps_out_into_ego_lane(urban: World) -> None:
     reached: list[bool] = []
 
     def check(w: World, k: int) -> None:
-        if sc.walker >= 0:
-            wk = w.walkers
-            xy = wk.xy[np.flatnonzero(wk.id == sc.walker)[0]]
-            lane, _s, d = w.map.project(xy, float(route.heading[0]))
+        wk = w.walkers
+        row = np.flatnonzero(wk.id == sc.walker) if sc.walker >= 0 else []
+        if len(row):
+            lane, _s, d = w.map.project(wk.xy[row[0]], float(route.heading[0]))
             reached.append(lane == sc.cross_lane and abs(d) < 1.0)
 
     run(urban, sc, route, 100, drive=False, check=check)
     assert any(reached)
+    # once across (1 m past the lane's far edge) the walker leaves the world
+    assert sc.walker >= 0 and sc.walker not in urban.walkers.id and not sc.crossing
 
 
 def test_red_light_runner_crosses_on_red(urban: World) -> None:

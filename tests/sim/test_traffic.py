@@ -136,6 +136,32 @@ def test_priority_minor_yields_to_major(urban: World, major_gap_m: float) -> Non
     assert tr.lane[row(tr, a)] != minor[0], "the minor car never went after the major car"
 
 
+def test_minor_car_is_let_in_by_a_steady_major_flow(urban: World) -> None:
+    """A minor-road car waiting at its line against a steady conflicting major-road flow (a car
+    every 2 s, each asking for passage before the one ahead has left) is let in once it has
+    waited `patience_s`: the flow holds at its line until the junction is clear for it."""
+    w, lt = urban, urban.map.lanes
+    minor, major = _priority_pair(w)
+    tr = w.traffic
+    v0, headway_m = 12.0, 24.0
+    start_s = max(float(lt.hold_s[major[0]]) - 90.0, 3.0)
+    last = place(tr, major, start_s, v0, v_des=v0)
+    a, placed_t, entered_t = -1, 0.0, None
+    crashes = []
+    for k in range(int(50.0 / w.dt)):
+        crashes += w.step(0.0, 0.0, 1.0)
+        r = row(tr, last)
+        if r < 0 or tr.lane[r] != major[0] or tr.s[r] > start_s + headway_m:
+            last = place(tr, major, start_s, v0, v_des=v0)
+        if k == int(10.0 / w.dt):  # the flow runs through the junction: the minor car arrives
+            a, placed_t = place(tr, minor, lt.hold_s[minor[0]] - 2.3 - 1.0, 0.0), w.t
+        if a >= 0 and entered_t is None and tr.lane[row(tr, a)] != minor[0]:
+            entered_t = w.t - placed_t
+    assert entered_t is not None, "the minor car starved behind the major flow"
+    assert tr.cfg.patience_s < entered_t < tr.cfg.patience_s + 8.0, f"let in after {entered_t} s"
+    assert crashes == []
+
+
 MAPS = [("urban", 20), ("residential", 20), ("rural", 0), ("highway", 0)]
 
 
