@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agent.config import AgentConfig
+from expert.cot import AheadDecision, CollisionActor, FinalDecision, PathClass
+from sim.types import LightState
 
 
 @dataclass(frozen=True)
@@ -32,14 +34,14 @@ class RegressionHead:
 
 COT_CLASS_HEADS = (
     ClassHead("collision_hazard", "collision", 2),
-    ClassHead("collision_actor", "collision", 4),  # none / vehicle / pedestrian / bicycle
+    ClassHead("collision_actor", "collision", len(CollisionActor)),
     ClassHead("light_hazard", "light", 2),
-    ClassHead("light_state", "light", 4),  # none / green / yellow / red
+    ClassHead("light_state", "light", len(LightState)),
     ClassHead("stop_sign_hazard", "stop_sign", 2),
     ClassHead("junction", "junction", 2),
     ClassHead("ahead_exists", "ahead", 2),
-    ClassHead("ahead_decision", "ahead", 5),  # expert.cot.AheadDecision
-    ClassHead("path_class", "path", 3),  # straight / turn / lane change
+    ClassHead("ahead_decision", "ahead", len(AheadDecision)),
+    ClassHead("path_class", "path", len(PathClass)),
 )
 COT_REGRESSION_HEADS = (
     RegressionHead("ego_speed_kmh", "path", 30.0),
@@ -47,7 +49,7 @@ COT_REGRESSION_HEADS = (
     RegressionHead("ahead_distance_m", "ahead", 30.0, cap=50.0, mask="ahead_exists"),
     RegressionHead("junction_distance_m", "junction", 30.0, cap=50.0),
 )
-DIRECT_CLASS_HEADS = (ClassHead("final_decision", "decision", 6),)  # expert.cot.FinalDecision
+DIRECT_CLASS_HEADS = (ClassHead("final_decision", "decision", len(FinalDecision)),)
 
 PATH_GROUP = "path"  # the query whose decoder token starts the waypoint GRU
 
