@@ -31,6 +31,7 @@ summary (`summarize`):
  "km_driven": total km, "duration_s": total s, "infraction_counts": {kind: total},
  "infractions_per_km": {kind: total count / max(total km, 0.001)},
  "terminations": {reason: count}, "routes": [route ids]}
+(`validate_summary` checks it).
 """
 
 from __future__ import annotations
@@ -124,12 +125,12 @@ _TOP = {"schema": str, "route_id": str, "town": str, "seed": int, "driver": str,
 _INF = {"kind": str, "t_s": float, "xy": list, "actors": list, "detail": str}
 
 
-def _check_type(where: str, v, t: type) -> None:
+def _check_type(where: str, v, t: type, what: str = "results") -> None:
     ok = isinstance(v, t) and not (t in (int, float) and isinstance(v, bool))
     if t is float:
         ok = isinstance(v, int | float) and not isinstance(v, bool)
     if not ok:
-        raise ValueError(f"results: {where} = {v!r} must be {t.__name__}")
+        raise ValueError(f"{what}: {where} = {v!r} must be {t.__name__}")
 
 
 def validate_results(d: dict) -> None:
@@ -167,6 +168,42 @@ def validate_results(d: dict) -> None:
             _check_type(f"infractions[{i}].value", x["value"], float)
     if sum(d["infraction_counts"].values()) != len(d["infractions"]):
         raise ValueError("results: infraction_counts do not add up to the infractions")
+
+
+_SUMMARY = {"schema": str, "n_routes": int, "DS": float, "RC": float, "IS": float,
+            "km_driven": float, "duration_s": float, "infraction_counts": dict,
+            "infractions_per_km": dict, "terminations": dict, "routes": list}
+
+
+def validate_summary(d: dict) -> None:
+    """Raise ValueError naming the first field that does not follow the summary schema."""
+    if not isinstance(d, dict):
+        raise ValueError(f"summary: must be an object, not {d!r}")
+    for k, t in _SUMMARY.items():
+        if k not in d:
+            raise ValueError(f"summary: missing key {k!r}")
+        _check_type(k, d[k], t, "summary")
+    extra = set(d) - set(_SUMMARY)
+    if extra:
+        raise ValueError(f"summary: unknown keys {sorted(extra)}")
+    if d["schema"] != SUMMARY_SCHEMA:
+        raise ValueError(f"summary: schema {d['schema']!r} is not {SUMMARY_SCHEMA!r}")
+    if not (0 <= d["RC"] <= 100 and 0 <= d["IS"] <= 1 and 0 <= d["DS"] <= 100):
+        raise ValueError(f"summary: scores out of range: DS {d['DS']}, RC {d['RC']}, "
+                         f"IS {d['IS']}")
+    for name in ("infraction_counts", "infractions_per_km"):
+        missing = set(INFRACTION_KINDS) - set(d[name])
+        if missing:
+            raise ValueError(f"summary: {name} lacks kinds {sorted(missing)}")
+        for k, v in d[name].items():
+            _check_type(f"{name}.{k}", v, int if name == "infraction_counts" else float,
+                        "summary")
+    for k, v in d["terminations"].items():
+        if k not in TERMINATIONS:
+            raise ValueError(f"summary: termination {k!r} not in {TERMINATIONS}")
+        _check_type(f"terminations.{k}", v, int, "summary")
+    if sum(d["terminations"].values()) != d["n_routes"] or len(d["routes"]) != d["n_routes"]:
+        raise ValueError("summary: terminations / routes do not add up to n_routes")
 
 
 def summarize(results: Sequence[dict]) -> dict:

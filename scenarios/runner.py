@@ -6,8 +6,10 @@ Drivers follow one small protocol (`Driver`): `reset(world_map, route)` once, th
 [-1, 1]); a driver may expose `last_cot` (an object with `final_decision`), which the log keeps.
 Built-in drivers are resolved by name through import strings (`DRIVERS`), so this package
 never imports `expert`: "expert" -> expert.driver:ExpertDriver, "follower" -> FollowerDriver
-(sim.follower.RouteFollower, which ignores lights and stop signs). Any "module:Class" string
-works too.
+(sim.follower.RouteFollower, which ignores lights and stop signs), "idm" ->
+scenarios.drivers:IDMDriver (pure pursuit + IDM behind the vehicle ahead, the naive baseline).
+Any "module:Class" string works too. `run_spec` runs one route of a route file (its town, dense
+route, scenarios and weather keyframes).
 
 Tick order (the replay repeats it): `World.reset(seed, route start, route heading)`, each
 scenario's `setup(world, route)`, then per tick: each scenario's `tick(world)`, the driver's
@@ -109,7 +111,8 @@ class FollowerDriver:
 
 
 DRIVERS: dict[str, str] = {"expert": "expert.driver:ExpertDriver",
-                           "follower": "scenarios.runner:FollowerDriver"}
+                           "follower": "scenarios.runner:FollowerDriver",
+                           "idm": "scenarios.drivers:IDMDriver"}
 
 
 def make_driver(name: str) -> Driver:
@@ -347,6 +350,35 @@ def route_scenarios(spec, route: Route) -> list:
     return out
 
 
+class TownError(ValueError):
+    """A route's town names no map this simulator builds."""
+
+
+def run_spec(spec, driver: Driver, seed: int = 0, out_dir: Path | str | None = None, *,
+             vehicles: int = 30, pedestrians: int = 15, weather: str | None = None,
+             criteria_config: CriteriaConfig | None = None, max_s: float | None = None,
+             driver_name: str | None = None, on_step: StepHook | None = None) -> RunResult:
+    """Run one route of a route file (a scenarios.route_file.RouteSpec) with `driver`: its
+    town with `vehicles` / `pedestrians` of background traffic, its dense route, the scenarios
+    whose triggers lie on it (`route_scenarios`) and its weather keyframes unless `weather`
+    (a preset name) is given for the whole run. The rest as `run_route`; TownError when the
+    town is unknown."""
+    from scenarios.route_file import dense_route  # lazy: written alongside
+
+    keyframes = None if weather else (list(spec.weathers) or None)
+    start_weather = weather_at(keyframes, 0.0) if keyframes else weather
+    try:
+        config, _ = _town_config(spec.town, vehicles, pedestrians, start_weather)
+    except (KeyError, ValueError) as e:
+        raise TownError(f"route {spec.id}: town {spec.town!r}: {e}") from None
+    world = World(config)
+    route = dense_route(spec, world.map)
+    return run_route(config, route, driver, seed, route_scenarios(spec, route), max_s=max_s,
+                     criteria_config=criteria_config, route_id=str(spec.id), town=str(spec.town),
+                     out_dir=out_dir, world=world, driver_name=driver_name, weathers=keyframes,
+                     on_step=on_step)
+
+
 def main(argv: list[str] | None = None) -> int:
     """`drivecot-run --routes FILE --route-id ID --driver expert --out DIR`."""
     ap = argparse.ArgumentParser(prog="drivecot-run", description="Run one route of a route "
@@ -365,26 +397,20 @@ def main(argv: list[str] | None = None) -> int:
                          "keyframes, interpolated along the route)")
     ap.add_argument("--blocked-s", type=float, default=180.0)
     a = ap.parse_args(argv)
-    from scenarios.route_file import dense_route, read_routes  # lazy: written alongside
+    from scenarios.route_file import read_routes  # lazy: written alongside
 
     specs = read_routes(a.routes)
     spec = next((s for s in specs if str(s.id) == str(a.route_id)), None)
     if spec is None:
         ap.error(f"route id {a.route_id!r} not in {a.routes} (ids: {[s.id for s in specs]})")
-    keyframes = None if a.weather else (list(spec.weathers) or None)
-    start_weather = weather_at(keyframes, 0.0) if keyframes else a.weather
     try:
-        config, _ = _town_config(spec.town, a.vehicles, a.pedestrians, start_weather)
-    except (KeyError, ValueError) as e:
-        print(f"drivecot-run: town {spec.town!r}: {e}", file=sys.stderr)
+        res = run_spec(spec, make_driver(a.driver), a.seed, a.out, vehicles=a.vehicles,
+                       pedestrians=a.pedestrians, weather=a.weather,
+                       criteria_config=CriteriaConfig(blocked_s=a.blocked_s), max_s=a.max_s,
+                       driver_name=a.driver)
+    except TownError as e:
+        print(f"drivecot-run: {e}", file=sys.stderr)
         return 2
-    world = World(config)
-    route = dense_route(spec, world.map)
-    scenarios = route_scenarios(spec, route)
-    res = run_route(config, route, make_driver(a.driver), a.seed, scenarios, max_s=a.max_s,
-                    criteria_config=CriteriaConfig(blocked_s=a.blocked_s),
-                    route_id=str(spec.id), town=str(spec.town), out_dir=a.out, world=world,
-                    driver_name=a.driver, weathers=keyframes)
     print(json.dumps({"route_id": res.results["route_id"], **res.results["scores"],
                       "termination": res.termination, "ticks": res.ticks,
                       "results": str(res.results_path), "log": str(res.log_path)}))

@@ -114,7 +114,7 @@ def test_drivers_by_name():
         make_driver("nobody")
 
 
-def test_scenarios_package_does_not_import_expert():
+def test_scenarios_package_imports_neither_expert_nor_dataset_nor_agent():
     import ast
     import pathlib
 
@@ -123,7 +123,8 @@ def test_scenarios_package_does_not_import_expert():
         for node in ast.walk(tree):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
-            assert not any(n.split(".")[0] == "expert" for n in names), path
+            assert not any(n.split(".")[0] in ("expert", "dataset", "agent") for n in names), \
+                path
 
 
 def test_drivecot_run_cli_on_a_route_file(tmp_path):

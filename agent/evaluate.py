@@ -1,0 +1,228 @@
+"""`drivecot-eval`: closed-loop evaluation of a driver on a route set with leaderboard metrics.
+
+    drivecot-eval --agent expert|idm|follower|file:AGENT.py|ckpt:PATH|module:Class
+                  --routes eval|train|val|test|FILE.xml --out DIR [--workers N]
+                  [--backend process|ray] [--video] [--route-ids ID ...] [--seed S]
+
+One job per route (dataset.backends.run_all: inline for one worker, a spawn process pool, or
+Ray tasks), each running `scenarios.runner.run_spec` with a fresh driver and writing
+DIR/routes/<route id>/results.json (scenarios.metrics' schema) and run_log.npz, plus run.mp4
+with --video (scenarios.replay.render_video: top-down view, front camera and the CoT decision
+when the driver gives one). Then DIR/summary.json (scenarios.evaluation's schema: global means,
+infractions per km by kind, per route, per scenario type) and DIR/summary.md (the tables). A
+route whose job raises is listed under "failed" and makes the exit status 1.
+
+Drivers (`make_eval_driver`): a name of scenarios.runner.DRIVERS (expert: privileged, the
+rule-based expert; idm: pure pursuit + IDM, ignores lights, signs and pedestrians; follower),
+"file:AGENT.py" a leaderboard-style agent file (scenarios.agent_api; --agent-config is passed
+to its setup), "module:Class" a Driver class or a leaderboard-style agent class, and
+"ckpt:PATH" the trained model (agent.driver:CheckpointDriver(PATH), imported only then).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from dataset.backends import BACKENDS, run_all
+from scenarios.agent_driver import AgentDriver, is_agent_class
+from scenarios.criteria import CriteriaConfig
+from scenarios.evaluation import (
+    RouteOutcome,
+    ScenarioActivity,
+    eval_summary,
+    summary_markdown,
+    validate_eval_summary,
+)
+from scenarios.route_file import RouteSpec, read_routes
+from scenarios.route_sets import SPLITS, builtin_routes
+from scenarios.runner import DRIVERS, Driver, make_driver, run_spec
+
+SUMMARY_NAME = "summary.json"
+TABLE_NAME = "summary.md"
+VIDEO_NAME = "run.mp4"
+CHECKPOINT_DRIVER = "agent.driver:CheckpointDriver"
+
+
+class DriverSpecError(ValueError):
+    """An --agent value that names no usable driver."""
+
+
+def _file_agent(path: str, agent_config: str) -> Driver:
+    return AgentDriver.from_file(path, agent_config)
+
+
+def _checkpoint(path: str, agent_config: str) -> Driver:
+    mod_name, cls_name = CHECKPOINT_DRIVER.split(":")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ModuleNotFoundError as e:
+        if e.name not in ("agent.driver", mod_name):
+            raise
+        raise DriverSpecError(f"--agent ckpt:{path} needs {CHECKPOINT_DRIVER} (the trained-model "
+                              "driver), which this checkout does not have yet") from None
+    return getattr(mod, cls_name)(path)
+
+
+PREFIXED: dict[str, Callable[[str, str], Driver]] = {"file": _file_agent, "ckpt": _checkpoint}
+"""--agent PREFIX:VALUE -> a function of (VALUE, agent config path) building the driver."""
+
+
+def make_eval_driver(agent: str, agent_config: str = "") -> Driver:
+    """The driver an --agent value names (module docstring)."""
+    prefix, _, value = agent.partition(":")
+    if prefix in PREFIXED:
+        if not value:
+            raise DriverSpecError(f"--agent {agent!r}: {prefix}: needs a path")
+        return PREFIXED[prefix](value, agent_config)
+    target = DRIVERS.get(agent, agent)
+    if ":" not in target:
+        raise DriverSpecError(f"--agent {agent!r}: one of {sorted(DRIVERS)}, "
+                              f"{', '.join(p + ':PATH' for p in PREFIXED)} or 'module:Class'")
+    mod, attr = target.split(":", 1)
+    try:
+        cls = getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as e:
+        raise DriverSpecError(f"--agent {agent!r}: {e}") from None
+    if is_agent_class(cls):
+        return AgentDriver(cls, agent_config, agent)
+    return make_driver(target)
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    """One route to evaluate (picklable: workers build their own driver). Paths absolute."""
+
+    spec: RouteSpec
+    agent: str
+    agent_config: str
+    out: str
+    seed: int = 0
+    vehicles: int = 30
+    pedestrians: int = 15
+    blocked_s: float = 180.0
+    max_s: float | None = None
+    video: bool = False
+    video_every: int = 2
+
+
+def run_eval_job(job: EvalJob) -> RouteOutcome:
+    """Run one route (module docstring); the driver is destroyed afterwards if it can be."""
+    rel = Path("routes") / str(job.spec.id)
+    out = Path(job.out) / rel
+    driver = make_eval_driver(job.agent, job.agent_config)
+    activity = ScenarioActivity()
+    try:
+        res = run_spec(job.spec, driver, job.seed, out, vehicles=job.vehicles,
+                       pedestrians=job.pedestrians,
+                       criteria_config=CriteriaConfig(blocked_s=job.blocked_s), max_s=job.max_s,
+                       driver_name=job.agent, on_step=activity)
+    finally:
+        destroy = getattr(driver, "destroy", None)
+        if callable(destroy):
+            destroy()
+    if job.video:
+        from scenarios.replay import render_video  # lazy: cv2 video writing only with --video
+
+        render_video(res.log_path, out / VIDEO_NAME, "front", every=job.video_every)
+    return RouteOutcome.of(res.results, activity, str(rel / res.results_path.name))
+
+
+def load_routes(source: str) -> list[RouteSpec]:
+    """A built-in route set (scenarios.route_sets.SPLITS) or a route file's routes."""
+    if source in SPLITS:
+        return builtin_routes(source)
+    if not Path(source).is_file():
+        raise DriverSpecError(f"--routes {source!r} is neither a built-in set "
+                              f"({', '.join(SPLITS)}) nor a route file")
+    return read_routes(source)
+
+
+def evaluate(specs: list[RouteSpec], agent: str, out: Path, routes_source: str,
+             workers: int = 1, backend: str = "process", address: str | None = None,
+             agent_config: str = "", stream=sys.stderr, **job_kw) -> dict:
+    """Evaluate `agent` on `specs` (module docstring); returns the summary (also written)."""
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [EvalJob(s, agent, agent_config, str(out), **job_kw) for s in specs]
+    done: dict[str, RouteOutcome] = {}
+    failed: list[tuple[str, str]] = []
+    print(f"drivecot-eval: {agent} on {len(jobs)} routes of {routes_source}, {workers} "
+          f"worker(s), backend {backend} -> {out}", file=stream)
+    for job, outcome, err in run_all(run_eval_job, jobs, workers, backend, address):
+        rid = str(job.spec.id)
+        if err is not None:
+            failed.append((rid, err))
+            print(f"drivecot-eval: route {rid} failed: {err.strip().splitlines()[-1]}",
+                  file=stream)
+            continue
+        done[rid] = outcome
+        s = outcome.results["scores"]
+        print(f"drivecot-eval: {rid} DS {s['DS']:.1f} RC {s['RC']:.1f} IS {s['IS']:.3f} "
+              f"{outcome.results['termination']} ({len(done) + len(failed)}/{len(jobs)})",
+              file=stream)
+    order = [str(s.id) for s in specs]
+    summary = eval_summary([done[i] for i in order if i in done], agent, routes_source,
+                           job_kw.get("seed", 0), sorted(failed, key=lambda f: order.index(f[0])))
+    validate_eval_summary(summary)
+    (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=1))
+    (out / TABLE_NAME).write_text(summary_markdown(summary))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="drivecot-eval", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--agent", required=True,
+                    help=f"{', '.join(sorted(DRIVERS))}, file:AGENT.py, ckpt:PATH or "
+                         "module:Class")
+    ap.add_argument("--agent-config", default="", help="passed to a leaderboard agent's setup")
+    ap.add_argument("--routes", default="eval", help=f"{', '.join(SPLITS)} or a route file")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--route-ids", nargs="+", default=None, help="only these routes")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--backend", choices=BACKENDS, default="process")
+    ap.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
+    ap.add_argument("--seed", type=int, default=0, help="world seed of every route")
+    ap.add_argument("--vehicles", type=int, default=30, help="background vehicles")
+    ap.add_argument("--pedestrians", type=int, default=15)
+    ap.add_argument("--blocked-s", type=float, default=180.0,
+                    help="end a route after the ego stood this long (s)")
+    ap.add_argument("--max-s", type=float, default=None, help="cap on simulated s per route")
+    ap.add_argument("--video", action="store_true", help="write routes/<id>/run.mp4")
+    ap.add_argument("--video-every", type=int, default=2, help="video: every N-th tick")
+    a = ap.parse_args(argv)
+    try:
+        specs = load_routes(a.routes)
+        if a.route_ids:
+            unknown = sorted(set(a.route_ids) - {str(s.id) for s in specs})
+            if unknown:
+                raise DriverSpecError(f"--route-ids {unknown} not in {a.routes}")
+            specs = [s for s in specs if str(s.id) in set(a.route_ids)]
+        agent = a.agent
+        if agent.startswith("file:"):  # workers may start elsewhere: an absolute path
+            agent = "file:" + str(Path(agent[5:]).resolve())
+        driver = make_eval_driver(agent, a.agent_config)  # fail here, not in every worker
+        if isinstance(driver, AgentDriver):
+            driver.check()
+    except ValueError as e:  # DriverSpecError, AgentLoadError, SensorSpecError, RouteFileError
+        print(f"drivecot-eval: {e}", file=sys.stderr)
+        return 2
+    summary = evaluate(specs, agent, a.out, a.routes, a.workers, a.backend, a.address,
+                       a.agent_config, seed=a.seed, vehicles=a.vehicles,
+                       pedestrians=a.pedestrians, blocked_s=a.blocked_s, max_s=a.max_s,
+                       video=a.video, video_every=a.video_every)
+    g = summary["global"]
+    print(json.dumps({"out": str(a.out), "summary": str(a.out / SUMMARY_NAME),
+                      "n_routes": g["n_routes"], "DS": g["DS"], "RC": g["RC"], "IS": g["IS"],
+                      "failed": [f["route_id"] for f in summary["failed"]]}))
+    return 1 if summary["failed"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,188 @@
+"""The sensors a leaderboard-style agent declares (`AutonomousAgent.sensors()`), checked, and
+their readings in the leaderboard's formats.
+
+Declarations: dicts with "type" and "id" and, by type (CARLA's sensor frame: x forward, y right,
+z up, m; roll / pitch / yaw degrees, yaw positive turning right: the ego frame):
+- sensor.camera.rgb: x, y, z, roll, pitch, yaw, width, height (px, integers > 0), fov
+  (horizontal, degrees, in (0, 180)) -> (frame, (height, width, 4) uint8 BGRA, alpha 255);
+- sensor.lidar.ray_cast: x, y, z (> 0), roll, pitch, yaw; optional channels, range (m),
+  upper_fov / lower_fov (degrees), points_per_second with rotation_frequency (Hz, default 10:
+  points per channel per turn = points_per_second / channels / rotation_frequency); defaults
+  `sim.sensors.lidar.LidarSpec`'s (32 channels, 85 m, +10 / -30 degrees, 0.4 degree columns)
+  -> (frame, (N, 4) float32 x, y, z m in the sensor frame and intensity); one full turn per
+  tick (CARLA's leaderboard LiDAR turns at 10 Hz, half a turn per 20 Hz tick);
+- sensor.other.gnss: x, y, z, roll, pitch, yaw -> (frame, (3,) float64 lat, lon degrees,
+  altitude m) of the mount's position (`scenarios.agent_api.gnss_of`);
+- sensor.other.imu: x, y, z, roll, pitch, yaw -> (frame, (7,) float64 accelerometer x, y, z
+  m/s^2 (ego frame, gravity included: z = 9.81 on level ground), gyroscope x, y, z rad/s (z
+  positive turning right), compass rad (`scenarios.agent_api.compass_of`)) at the ego's centre;
+- sensor.speedometer: nothing else -> (frame, {"speed": m/s}).
+Other keys (sensor_tick, reading_frequency, ...) are accepted and ignored, as the leaderboard
+ignores those it does not use. Frame is `World.steps`. A bad declaration raises
+`SensorSpecError` naming the sensor id, the field and its value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from scenarios.agent_api import bgra, compass_of, gnss_of
+from sim.sensors.camera import CameraSpec
+from sim.sensors.lidar import LidarSpec, scan_world
+from sim.sensors.raster import render_rig
+from sim.sensors.scene import Scene
+
+CAMERA = "sensor.camera.rgb"
+LIDAR = "sensor.lidar.ray_cast"
+GNSS = "sensor.other.gnss"
+IMU = "sensor.other.imu"
+SPEEDOMETER = "sensor.speedometer"
+MOUNT = ("x", "y", "z", "roll", "pitch", "yaw")
+REQUIRED: dict[str, tuple[str, ...]] = {
+    CAMERA: (*MOUNT, "width", "height", "fov"), LIDAR: MOUNT, GNSS: MOUNT, IMU: MOUNT,
+    SPEEDOMETER: ()}
+LIDAR_KEYS = {"channels": "channels", "range": "range_m", "upper_fov": "upper_fov_deg",
+              "lower_fov": "lower_fov_deg"}
+LIDAR_ROTATION_HZ = 10.0  # CARLA's default rotation_frequency
+GRAVITY_MPS2 = 9.81
+
+
+class SensorSpecError(ValueError):
+    """A sensor declaration the simulator cannot provide."""
+
+
+@dataclass(frozen=True)
+class Mount:
+    """A GNSS / IMU mount: id and position in the ego frame (m)."""
+
+    id: str
+    x: float
+    y: float
+    z: float
+
+
+@dataclass(frozen=True)
+class AgentSensors:
+    """The checked declarations, by kind, in declaration order."""
+
+    cameras: tuple[CameraSpec, ...] = ()
+    lidars: tuple[LidarSpec, ...] = ()
+    gnss: tuple[Mount, ...] = ()
+    imu: tuple[Mount, ...] = ()
+    speedometers: tuple[str, ...] = ()
+
+
+def _bad(sid: Any, field: str, value: Any, why: str) -> SensorSpecError:
+    return SensorSpecError(f"sensor {sid!r}: {field} = {value!r} {why}")
+
+
+def _number(sid: str, d: dict, key: str) -> float:
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise _bad(sid, key, v, "must be a finite number")
+    return float(v)
+
+
+def _size(sid: str, d: dict, key: str) -> int:
+    v = d[key]
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and float(v).is_integer()
+    if not ok or v <= 0:
+        raise _bad(sid, key, v, "must be an integer > 0 (px)")
+    return int(v)
+
+
+def _lidar(sid: str, d: dict, mount: dict[str, float]) -> LidarSpec:
+    kw: dict[str, Any] = {ours: _number(sid, d, key) for key, ours in LIDAR_KEYS.items()
+                          if key in d}
+    if "channels" in kw:
+        kw["channels"] = _size(sid, d, "channels")
+    if "points_per_second" in d:
+        pps = _number(sid, d, "points_per_second")
+        hz = _number(sid, d, "rotation_frequency") if "rotation_frequency" in d \
+            else LIDAR_ROTATION_HZ
+        per = round(pps / (kw.get("channels", LidarSpec.channels) * hz)) if hz > 0 else 0
+        if per < 1:
+            raise _bad(sid, "points_per_second", d["points_per_second"],
+                       f"gives no point per channel per turn at {hz} Hz")
+        kw["points_per_channel"] = per
+    try:
+        return LidarSpec(id=sid, **mount, **kw)
+    except ValueError as e:
+        raise SensorSpecError(f"sensor {sid!r}: {e}") from None
+
+
+def _one(d: Any, i: int) -> tuple[str, str, Any]:
+    """(type, id, spec object) of declaration number `i`."""
+    if not isinstance(d, dict):
+        raise SensorSpecError(f"sensor #{i}: must be a dict, not {d!r}")
+    sid = d.get("id")
+    if not isinstance(sid, str) or not sid:
+        raise _bad(f"#{i}", "id", sid, "must be a non-empty string")
+    kind = d.get("type")
+    if kind not in REQUIRED:
+        raise _bad(sid, "type", kind, f"is not one of {', '.join(REQUIRED)}")
+    missing = [k for k in REQUIRED[kind] if k not in d]
+    if missing:
+        raise _bad(sid, missing[0], None,
+                   f"is missing (a {kind} needs {', '.join(REQUIRED[kind])})")
+    mount = {k: _number(sid, d, k) for k in MOUNT if k in REQUIRED[kind]}
+    if kind == CAMERA:
+        fov = _number(sid, d, "fov")
+        if not 0.0 < fov < 180.0:
+            raise _bad(sid, "fov", d["fov"], "must be in (0, 180) degrees")
+        return kind, sid, CameraSpec(sid, **mount, fov=fov, width=_size(sid, d, "width"),
+                                     height=_size(sid, d, "height"))
+    if kind == LIDAR:
+        return kind, sid, _lidar(sid, d, mount)
+    if kind in (GNSS, IMU):
+        return kind, sid, Mount(sid, mount["x"], mount["y"], mount["z"])
+    return kind, sid, sid
+
+
+def parse_sensors(decls: Any) -> AgentSensors:
+    """Check `AutonomousAgent.sensors()`'s list (module docstring); SensorSpecError if bad."""
+    if not isinstance(decls, list | tuple):
+        raise SensorSpecError(f"sensors() must return a list of dicts, not {decls!r}")
+    by_kind: dict[str, list] = {k: [] for k in REQUIRED}
+    seen: set[str] = set()
+    for i, d in enumerate(decls):
+        kind, sid, obj = _one(d, i)
+        if sid in seen:
+            raise _bad(sid, "id", sid, "is declared twice")
+        seen.add(sid)
+        by_kind[kind].append(obj)
+    return AgentSensors(tuple(by_kind[CAMERA]), tuple(by_kind[LIDAR]), tuple(by_kind[GNSS]),
+                        tuple(by_kind[IMU]), tuple(by_kind[SPEEDOMETER]))
+
+
+def read_sensors(world, sensors: AgentSensors, rng: np.random.Generator
+                 ) -> dict[str, tuple[int, Any]]:
+    """input_data for `run_step`: {id: (frame, data)} for every declared sensor of `world` (a
+    `sim.world.World`) under its weather; only declared sensors are rendered. `rng` draws the
+    cameras' rain streaks (the world's own generator is left alone)."""
+    frame, e = int(world.steps), world.ego
+    out: dict[str, tuple[int, Any]] = {}
+    if sensors.cameras:
+        images = render_rig(Scene.from_world(world), sensors.cameras, world.weather, rng,
+                            depth=False, semantic=False)
+        out.update({cid: (frame, bgra(im.rgb)) for cid, im in images.items()})
+    for spec in sensors.lidars:
+        out[spec.id] = (frame, scan_world(world, spec))
+    c, s = math.cos(e.heading), math.sin(e.heading)
+    for m in sensors.gnss:
+        out[m.id] = (frame, np.array(gnss_of(e.x + c * m.x - s * m.y, e.y + s * m.x + c * m.y,
+                                             m.z)))
+    for m in sensors.imu:
+        out[m.id] = (frame, np.array([e.accel, e.speed * e.yaw_rate, GRAVITY_MPS2, 0.0, 0.0,
+                                      e.yaw_rate, compass_of(e.heading)]))
+    for sid in sensors.speedometers:
+        out[sid] = (frame, {"speed": float(e.speed)})
+    return out
+
+
+__all__ = ["CAMERA", "GNSS", "IMU", "LIDAR", "SPEEDOMETER", "AgentSensors", "Mount",
+           "SensorSpecError", "parse_sensors", "read_sensors"]
