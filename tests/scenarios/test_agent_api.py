@@ -41,8 +41,8 @@ class StandStill(AutonomousAgent):
 
 
 class Rammer(AutonomousAgent):
-    """Follows the world plan at 8 m/s by speedometer and ground truth heading-free pursuit,
-    blind to everything on the road."""
+    """Follows the world plan at 8 m/s (GNSS / compass / speedometer), blind to everything on
+    the road."""
 
     def setup(self, path_to_conf_file):
         self.i = 0
