@@ -64,6 +64,20 @@ class StaticObstacles:
         d2 = (self.xy[:, 0] - xy[0]) ** 2 + (self.xy[:, 1] - xy[1]) ** 2
         return np.flatnonzero(d2 < (reach_m + self.radius) ** 2)
 
+    def clearance(self, points: np.ndarray, chunk: int = 256) -> np.ndarray:
+        """Distance (M,) m from each of the points (M, 2) to the nearest prop's box (inf
+        without props); props are taken `chunk` at a time to bound the memory used."""
+        out = np.full(len(points), np.inf)
+        for k in range(0, len(self.xy), chunk):
+            sl = slice(k, k + chunk)
+            d = points[:, None, :] - self.xy[None, sl]  # (M, C, 2)
+            c, s = np.cos(self.yaw[sl]), np.sin(self.yaw[sl])
+            along = np.abs(d[..., 0] * c + d[..., 1] * s) - self.length[sl] / 2
+            across = np.abs(-d[..., 0] * s + d[..., 1] * c) - self.width[sl] / 2
+            dist = np.hypot(np.maximum(along, 0.0), np.maximum(across, 0.0))
+            out = np.minimum(out, dist.min(axis=1))
+        return out
+
 
 def roll_actors(xy: np.ndarray, heading: np.ndarray, speed: np.ndarray, accel: np.ndarray,
                 yaw_rate: np.ndarray, frames: int, dt: float) -> tuple[np.ndarray, np.ndarray]:

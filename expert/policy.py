@@ -48,6 +48,11 @@ _ACTOR = {ActorKind.VEHICLE: CollisionActor.VEHICLE,
 
 MOVING_MPS = 0.5
 FOLLOWER_LATERAL_M = 1.5  # an actor behind within this of the ego's axis follows in its lane
+# props are left out of the forecast while the ego keeps to a stretch of its route whose
+# clearance to every prop exceeds the ego's lateral half extent plus its offset from the route
+# plus this margin (m): the rollout follows the route closer than that (it cuts a junction
+# turn's corner by a few tenths of a metre)
+STATIC_MARGIN_M = 0.5
 
 
 class Expert:
@@ -66,6 +71,7 @@ class Expert:
     def reset(self, route: Route) -> None:
         route = with_lead_in(route, self.cfg.lead_in_m)
         self.view = RouteView(route)
+        self.static_clearance = self.statics.clearance(route.points)  # per route point, m
         self.in_junction = self.map.lanes.junction[route.lanes] >= 0  # per route point
         self.lon = PID(self.cfg.lon)
         self.lat = PID(self.cfg.lat)
@@ -218,7 +224,7 @@ class Expert:
         t = self.dt * np.arange(1, frames + 1)
         ego_reach = e.speed * t + 0.5 * ecfg.accel_max_mps2 * t * t
         ego_radius = 0.5 * math.hypot(ecfg.length_m, ecfg.width_m)
-        props = self.statics.within(e.xy, float(ego_reach[-1]) + ego_radius)
+        props = self._props_in_reach(e, float(ego_reach[-1]) + ego_radius)
         if len(rows) == 0 and len(props) == 0:
             self.streak = {}
             return None
@@ -257,6 +263,20 @@ class Expert:
         p = int(props[k - n_rows])
         kind = CollisionActor.VEHICLE if st.parked[p] else CollisionActor.STATIC
         return kind, static_id(p)
+
+    def _props_in_reach(self, e, reach_m: float) -> np.ndarray:
+        """Indices of the props the ego could touch within `reach_m` m (none while it keeps to
+        a stretch of its route clear of props, see STATIC_MARGIN_M)."""
+        v, ecfg = self.view, self.ego_cfg
+        i = v.i
+        px, py = v.route.points[i]
+        offset = math.hypot(e.x - px, e.y - py)
+        err = (e.heading - float(v.route.heading[i]) + math.pi) % (2 * math.pi) - math.pi
+        half = 0.5 * (ecfg.length_m * abs(math.sin(err)) + ecfg.width_m * abs(math.cos(err)))
+        if float(self.static_clearance[v.span(reach_m)].min()) > half + offset + \
+                STATIC_MARGIN_M:
+            return np.zeros(0, np.int64)
+        return self.statics.within(e.xy, reach_m)
 
     def _perception(self, table: ActorTable) -> dict:
         """Every other actor within the forecast radius, in the ego frame."""
