@@ -21,7 +21,8 @@ from expert.formulas import collision_horizon_frames, safety_distance_m
 from sim.types import LightState, RoadOption
 
 _ACTOR = {CollisionActor.NONE: "road user", CollisionActor.VEHICLE: "vehicle",
-          CollisionActor.PEDESTRIAN: "pedestrian", CollisionActor.BICYCLE: "cyclist"}
+          CollisionActor.PEDESTRIAN: "pedestrian", CollisionActor.BICYCLE: "cyclist",
+          CollisionActor.STATIC: "obstacle"}
 _COMMAND = {RoadOption.VOID: "follow the route", RoadOption.LEFT: "turn left",
             RoadOption.RIGHT: "turn right", RoadOption.STRAIGHT: "go straight",
             RoadOption.LANEFOLLOW: "follow the lane",

@@ -89,3 +89,15 @@ def test_all_hazards_are_reasons_and_brake():
 def test_formatting():
     assert metres(8.44) == "8.4 m" and metres(23.6) == "24 m"
     assert kmh(-0.3) == "0" and kmh(49.6) == "50"
+
+
+def test_every_collision_actor_has_words():
+    rng = np.random.default_rng(0)
+    for actor in CollisionActor:
+        if actor == CollisionActor.NONE:
+            continue
+        text = annotate(make_cot(collision_hazard=True, collision_actor=actor), rng)
+        assert text["text_collision"] and text["text_decision"]
+    assert "obstacle" in annotate(make_cot(collision_hazard=True,
+                                           collision_actor=CollisionActor.STATIC),
+                                  rng)["text_collision"]
