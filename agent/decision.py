@@ -59,13 +59,27 @@ def _ttc_s(distance_m: float, rel_speed_kmh: float) -> float:
     return distance_m / (-rel_speed_kmh / 3.6) if rel_speed_kmh < 0 else math.inf
 
 
-def predicted_cots(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.Tensor]
-                   ) -> list[CoT]:
-    """One CoT per sample of a CoT-mode model's outputs (B = batch): classes by argmax,
-    regressions as predicted (ahead speed = ego speed + relative speed); `inputs` holds
-    DECISION_INPUTS as (B,) / (B, 2) tensors."""
+def predict_class(logits: torch.Tensor, focal_alpha: float | None = None) -> torch.Tensor:
+    """Class indices (B,) of a head's logits (B, K). With `focal_alpha` (the training's), the
+    prior shift of the alpha-weighted loss is undone first: training with weight a_c on class c
+    inflates its odds by a_c (the minimiser of a class-weighted loss is p_c a_c / sum_k p_k
+    a_k), so argmax(logits - log a_c) picks the most probable class. Without it a 0.95 / 0.05
+    weighting turns every unsure "no hazard" into a hazard."""
+    if focal_alpha is None:
+        return logits.argmax(dim=1)
+    a = torch.full((logits.shape[1],), float(focal_alpha), device=logits.device)
+    a[0] = 1.0 - focal_alpha
+    return (logits.float() - a.log()).argmax(dim=1)
+
+
+def predicted_cots(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.Tensor],
+                   focal_alpha: float | None = None) -> list[CoT]:
+    """One CoT per sample of a CoT-mode model's outputs (B = batch): classes by
+    `predict_class`, regressions as predicted (ahead speed = ego speed + relative speed);
+    `inputs` holds DECISION_INPUTS as (B,) / (B, 2) tensors."""
     b = out["waypoints"].shape[0]
-    values = {k: t.argmax(dim=1) if k in CLASS_NAMES else t.float() for k, t in out.items()}
+    values = {k: predict_class(t, focal_alpha) if k in CLASS_NAMES else t.float()
+              for k, t in out.items()}
     values |= {k: inputs[k] for k in DECISION_INPUTS}
     rows = [{k: v[i].detach().cpu().numpy() for k, v in values.items()} for i in range(b)]
     for r in rows:
@@ -74,13 +88,13 @@ def predicted_cots(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.T
     return [make_cot(r) for r in rows]
 
 
-def final_decisions(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.Tensor]
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def final_decisions(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.Tensor],
+                    focal_alpha: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(final decision (B,) int64 FinalDecision, target speed (B,) km/h). The direct-decision
     variant's outputs give the argmax of its decision head and no target speed (NaN)."""
     if "final_decision" in out:
-        final = out["final_decision"].argmax(dim=1).cpu().numpy()
+        final = predict_class(out["final_decision"], focal_alpha).cpu().numpy()
         return final, np.full(final.shape, np.nan)
-    cots = predicted_cots(out, inputs)
+    cots = predicted_cots(out, inputs, focal_alpha)
     return (np.array([int(c.final_decision) for c in cots], np.int64),
             np.array([c.target_speed_kmh for c in cots]))

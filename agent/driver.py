@@ -55,6 +55,7 @@ class DriverConfig:
     every_ticks: int = 5
     threads: int = 1
     seed: int = 0
+    prior_correction: bool = True  # agent.decision.predict_class: undo the focal alpha
 
     def __post_init__(self) -> None:
         if self.every_ticks < 1 or FRAME_GAP_TICKS % self.every_ticks:
@@ -111,6 +112,7 @@ class CheckpointDriver:
         self.expert_cfg = ExpertConfig()
         self.steer_scale = self.expert_cfg.carla_max_steer_rad / EgoConfig().max_steer_rad
         self.last_cot: CoT | None = None
+        self.alpha = self.mcfg.focal_alpha if self.config.prior_correction else None
         torch.set_num_threads(self.config.threads)
 
     def reset(self, world_map: Map, route: Route) -> None:
@@ -155,11 +157,11 @@ class CheckpointDriver:
             out = self.model(torch.from_numpy(clip[None]), inputs["ego_speed_kmh"],
                              inputs["command"], inputs["target_point"])
         if self.mcfg.direct_decision:
-            final, _ = final_decisions(out, inputs)
+            final, _ = final_decisions(out, inputs, self.alpha)
             self.target_kmh = direct_target_kmh(FinalDecision(int(final[0])), limit_kmh, kmh,
                                                 self.expert_cfg)
         else:
-            cot = predicted_cots(out, inputs)[0]
+            cot = predicted_cots(out, inputs, self.alpha)[0]
             self.last_cot = cot
             self.target_kmh = cot.target_speed_kmh
         wp = out["waypoints"][0].double().numpy()  # (10, 2) ego frame

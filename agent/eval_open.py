@@ -14,28 +14,31 @@ from torch.utils.data import DataLoader
 
 from agent.checkpoint import load_model, run_and_weights
 from agent.data import open_split
-from agent.decision import DECISION_INPUTS, final_decisions
+from agent.decision import DECISION_INPUTS, final_decisions, predict_class
 from agent.metrics import DECISION_NAMES, PATH_NAMES, open_loop_table
 from agent.model import model_inputs
 
 
-def collect(model: nn.Module, loader: DataLoader, device: torch.device) -> dict[str, np.ndarray]:
+def collect(model: nn.Module, loader: DataLoader, device: torch.device,
+            prior_correction: bool = True) -> dict[str, np.ndarray]:
     """Predictions and labels over a loader: final_pred / final_gt (N,), pred_wp / gt_wp
     (N, L, 2), path_class (N,), and "pred:<aspect>" / "gt:<aspect>" (N,) for every CoT class
-    head of the model."""
+    head of the model. Classes by `agent.decision.predict_class`, with the focal-alpha prior
+    correction unless `prior_correction` is False (plain argmax)."""
+    alpha = model.cfg.focal_alpha if prior_correction else None
     parts: dict[str, list[np.ndarray]] = {}
     model.eval()
     with torch.inference_mode():
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             out = model(*model_inputs(batch))
-            final, _ = final_decisions(out, {k: batch[k] for k in DECISION_INPUTS})
+            final, _ = final_decisions(out, {k: batch[k] for k in DECISION_INPUTS}, alpha)
             rows = {"final_pred": final, "final_gt": batch["final_decision"],
                     "pred_wp": out["waypoints"], "gt_wp": batch["waypoints"],
                     "path_class": batch["path_class"]}
             for name in model.class_heads:
                 if name != "final_decision":
-                    rows[f"pred:{name}"] = out[name].argmax(dim=1)
+                    rows[f"pred:{name}"] = predict_class(out[name], alpha)
                     rows[f"gt:{name}"] = batch[name]
             for k, v in rows.items():
                 parts.setdefault(k, []).append(v.float().cpu().numpy() if torch.is_tensor(v)
@@ -43,9 +46,10 @@ def collect(model: nn.Module, loader: DataLoader, device: torch.device) -> dict[
     return {k: np.concatenate(v) for k, v in parts.items()}
 
 
-def evaluate(model: nn.Module, loader: DataLoader, device: torch.device) -> dict:
+def evaluate(model: nn.Module, loader: DataLoader, device: torch.device,
+             prior_correction: bool = True) -> dict:
     """`agent.metrics.open_loop_table` of the model's predictions over the loader."""
-    c = collect(model, loader, device)
+    c = collect(model, loader, device, prior_correction)
     aspects = [k.split(":", 1)[1] for k in c if k.startswith("pred:")]
     return open_loop_table(c["final_pred"], c["final_gt"], c["pred_wp"], c["gt_wp"],
                            c["path_class"], {a: c[f"pred:{a}"] for a in aspects},
@@ -112,6 +116,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batch-size", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--no-prior-correction", action="store_true",
+                    help="plain argmax (no undoing of the focal alpha weighting)")
     args = ap.parse_args(argv)
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     tables: dict[str, dict] = {}
@@ -122,7 +128,8 @@ def main(argv: list[str] | None = None) -> None:
                             batch_size=args.batch_size, num_workers=args.workers)
         run, _ = run_and_weights(ckpt)
         name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"
-        tables[name] = evaluate(model, loader, device) | {"ckpt": str(ckpt)}
+        tables[name] = evaluate(model, loader, device, not args.no_prior_correction) | {
+            "ckpt": str(ckpt)}
         print(json.dumps(tables[name] | {"split": args.split}))
     md = markdown(tables, args.split)
     print(md)

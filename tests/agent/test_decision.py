@@ -82,3 +82,15 @@ def test_make_cot_decides_from_labels():
                 target_point=np.array([30.0, 0.0]))
     assert make_cot(base).final_decision == FinalDecision.BRAKE
     assert make_cot(base | {"stop_sign_hazard": 0}).target_speed_kmh == 30.0
+
+
+def test_prior_correction_undoes_the_focal_alpha_weighting():
+    from agent.decision import predict_class
+
+    logits = torch.tensor([[0.0, 1.0], [0.0, 4.0], [2.0, 0.0]])
+    assert predict_class(logits).tolist() == [1, 1, 0]
+    # alpha 0.95 inflated the positive odds 19 times: log 19 = 2.94 of logit undone
+    assert predict_class(logits, 0.95).tolist() == [0, 1, 0]
+    multi = torch.tensor([[0.0, 2.0, 1.0], [0.0, 4.0, 1.0]])
+    assert predict_class(multi).tolist() == [1, 1]
+    assert predict_class(multi, 0.95).tolist() == [0, 1]
