@@ -119,6 +119,27 @@ def side_lane(world_map, lane: int, side: str, kinds: tuple[int, ...] = (LaneKin
     return -1
 
 
+def road_traffic_ahead(world, route: Route, i0: int, i1: int, radius_m: float) -> list[int]:
+    """Ids of the background vehicles (roles 0 and 3) ahead of route point `i0` and within
+    `radius_m` m of it, on the driving lanes of the road the route follows from `i0` to `i1`:
+    its lanes there and the same-direction driving lanes beside them (what the leaderboard's
+    background activity keeps as its road lanes). Ahead: in front of the route point along the
+    route's heading there."""
+    lt, tr = world.map.lanes, world.traffic
+    lanes: set[int] = set()
+    for ln in np.unique(route.lanes[i0: i1 + 1]).tolist():
+        road = int(lt.road[ln])
+        groups = world.map.roads[road].groups if road >= 0 else ()
+        group = next((g for g in groups if ln in g), (ln,))
+        lanes.update(int(x) for x in group if lt.kind[x] == LaneKind.DRIVING)
+    rel = tr.xy - route.points[i0]
+    h = float(route.heading[i0])
+    ahead = rel[:, 0] * np.cos(h) + rel[:, 1] * np.sin(h) > 0.0
+    keep = ahead & (np.hypot(rel[:, 0], rel[:, 1]) <= radius_m) & np.isin(tr.lane, list(lanes))
+    keep &= ((tr.role == 0) | (tr.role == 3)) & (tr.kind == ActorKind.VEHICLE)
+    return [int(a) for a in tr.id[keep]]
+
+
 def lane_offset(lt, lane: int, s: float, other: int) -> float:
     """Lateral offset (m, right positive) of lane `other` from `lane` at arc length s."""
     xy, h = lt.pose(np.array([lane]), np.array([s]))

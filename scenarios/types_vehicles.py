@@ -14,6 +14,7 @@ from scenarios.toolkit import (
     brake_to,
     lane_offset,
     place_on_route,
+    road_traffic_ahead,
     row_of,
     side_lane,
     standing,
@@ -214,59 +215,79 @@ class HighwayCutIn(_CutIn):
 
 @register("HardBreakRoute")
 class HardBreakRoute(Scenario):
-    """The vehicle ahead of the ego brakes hard to a stop, stands, then drives on.
+    """The vehicles ahead of the ego brake hard to a stop, stand, then drive on.
 
-    Parameters: distance (20 m ahead of the ego at the trigger), speed (10 m/s before
-    braking), brake_after_s (2 s), decel_mps2 (6 m/s^2), stop_duration_s (10 s).
-    As the leaderboard's (which stops and restarts the background activity's vehicles ahead),
-    the lead is background traffic (role 0: the min-speed criterion counts it), and once it
-    has stood its time it drives on as background traffic does: with a desired speed drawn as
-    traffic draws its own (`TrafficConfig.speed_factor` times its lane's limit).
-    Approximation: one lead car is placed ahead instead of braking the queue already there.
+    As the leaderboard's (StopFrontVehicles, Idle(10 s), StartFrontVehicles of its background
+    activity): at the trigger a lead car is placed `distance` (20 m) ahead of the ego on its
+    lane (the background activity always keeps vehicles there), driving at `speed` (default
+    None: the lane's speed limit, which the background activity's front vehicles drive at);
+    `brake_after_s` (2 s) later every background vehicle ahead of the ego on the driving lanes
+    of its road (`road_traffic_ahead`) within the background activity's road radius
+    (`BA_RADIUS_M` + `BA_RADIUS_S` x the ego's speed, m) brakes at `decel_mps2` (6 m/s^2) to a
+    stop and stands until `stop_duration_s` (10 s) after that brake command; then they all
+    drive on. The lead is background traffic too (role 0: the min-speed criterion counts it)
+    and drives on with a desired speed drawn as traffic draws its own
+    (`TrafficConfig.speed_factor` times its lane's limit).
     """
 
     PARAMS: ClassVar[dict[str, Any]] = {
-        "distance": 20.0, "speed": 10.0, "brake_after_s": 2.0, "decel_mps2": 6.0,
+        "distance": 20.0, "speed": None, "brake_after_s": 2.0, "decel_mps2": 6.0,
         "stop_duration_s": 10.0}
     END_M = 150.0
+    BA_RADIUS_M = 45.0  # the background activity's base road radius: (2 + 1) vehicles x 15 m
+    BA_RADIUS_S = 1.7  # its growth per m/s of the ego's speed (s)
 
     def start(self, world) -> None:
         i = self.route_index_at(self.ego_arc + float(self.p("distance")))
-        v = float(self.p("speed"))
+        speed = self.p("speed")
+        v = float(world.map.lanes.speed_limit[self.route.lanes[i]]) if speed is None else float(
+            speed)
         self.lead = place_on_route(world, self.route, i, v, v_des=v, role=0)
         self.actors.append(self.lead)
-        self.stopped_at: float | None = None
-        self.pin: tuple[float, int] | None = None
+        # actor id -> (arc length m, lane) where it came to a stop (None while braking)
+        self.stopping: dict[int, tuple[float, int] | None] | None = None
         self.released = False
 
     def update(self, world) -> None:
         tr, t = world.traffic, world.t - self.t_trigger
-        r = row_of(tr, self.lead)
-        if r < 0 or t < float(self.p("brake_after_s")):
+        t_brake = float(self.p("brake_after_s"))
+        if t < t_brake or self.released:
             return
-        if self.stopped_at is None:
-            if brake_to(tr, self.lead, 0.0, float(self.p("decel_mps2")), world.dt) <= 0.0:
-                self.stopped_at = float(world.t)
-                self.pin = (float(tr.s[r]), int(tr.lane[r]))
-        elif world.t - self.stopped_at < float(self.p("stop_duration_s")):
-            same_lane = int(tr.lane[r]) == self.pin[1]
-            tr.override(self.lead, v=0.0, s=self.pin[0] if same_lane else None)
-        else:
+        if self.stopping is None:
+            radius = self.BA_RADIUS_M + self.BA_RADIUS_S * float(world.ego.speed)
+            last = self.route_index_at(self.ego_arc + radius)
+            ids = road_traffic_ahead(world, self.route, self.ego_index, last, radius)
+            self.stopping = dict.fromkeys(sorted({self.lead, *ids}))
+        if t - t_brake >= float(self.p("stop_duration_s")):
             self._release(world)
+            return
+        decel = float(self.p("decel_mps2"))
+        for aid, pin in self.stopping.items():
+            r = row_of(tr, aid)
+            if r < 0:
+                continue
+            if pin is None:
+                if brake_to(tr, aid, 0.0, decel, world.dt) <= 0.0:
+                    self.stopping[aid] = (float(tr.s[r]), int(tr.lane[r]))
+            else:
+                tr.override(aid, v=0.0, s=pin[0] if int(tr.lane[r]) == pin[1] else None)
 
     def finish(self, world) -> None:
         self._release(world)
         super().finish(world)
 
     def _release(self, world) -> None:
-        """Let the lead drive on at a background desired speed (once)."""
+        """Let the stopped vehicles drive on (once): the others keep their own desired speeds,
+        the lead gets a background one."""
+        if self.released:
+            return
+        self.released = True
         tr = world.traffic
         r = row_of(tr, self.lead)
-        if self.released or r < 0:
-            return
-        factor = self.rng.uniform(*tr.cfg.speed_factor)
-        tr.set_desired_speed(self.lead, factor * float(world.map.lanes.speed_limit[tr.lane[r]]))
-        self.released = True
+        if r >= 0:
+            factor = self.rng.uniform(*tr.cfg.speed_factor)
+            tr.set_desired_speed(self.lead,
+                                 factor * float(world.map.lanes.speed_limit[tr.lane[r]]))
 
 
 @register("ControlLoss")

@@ -187,7 +187,9 @@ class LaneTable:
     left / right (L,) same-direction neighbour ids (-1 none), successors / predecessors (L, S)
     (-1 padded), hold_s (L,) arc length of the stop line on junction entries (nan elsewhere),
     light (L,) / stop_sign (L,) ids controlling the lane (-1 none), conflict (L, L) bool: two
-    junction connectors whose paths cross or merge.
+    junction connectors whose paths cross or merge for the largest vehicle (a truck, 8 x 2.5 m:
+    its body swings wide on tight turns), conflict_car (L, L) bool: the same for cars (up to
+    5.5 x 2.1 m; a subset of `conflict`).
     """
 
     points: np.ndarray
@@ -211,6 +213,7 @@ class LaneTable:
     light: np.ndarray
     stop_sign: np.ndarray
     conflict: np.ndarray
+    conflict_car: np.ndarray
     network_index: tuple[tuple[str, str, int], ...]
 
     def __post_init__(self) -> None:

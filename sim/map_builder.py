@@ -45,7 +45,8 @@ MAX_LINKS = 6
 CROSSWALK_M = 3.0
 SIDEWALK_M = 2.5
 TRIGGER_M = 5.0
-FOOTPRINT_M = (8.0, 2.5)  # the largest vehicle: length, width (m)
+FOOTPRINT_M = (8.0, 2.5)  # the largest vehicle (a truck): length, width (m)
+CAR_FOOTPRINT_M = (5.5, 2.1)  # the largest car (the emergency vehicle): length, width (m)
 
 
 @dataclass
@@ -463,7 +464,8 @@ class MapBuilder:
             hold_s=np.array([ln.hold_s for ln in self.lanes]),
             light=np.array([ln.light for ln in self.lanes], np.int64),
             stop_sign=np.array([ln.stop_sign for ln in self.lanes], np.int64),
-            conflict=self._conflicts(),
+            conflict=self._conflicts(FOOTPRINT_M),
+            conflict_car=self._conflicts(CAR_FOOTPRINT_M),
             network_index=tuple(index),
         )
         info = tuple(LaneInfo(i, tuple(x.id for x in self.lights if x.lane_id == i),
@@ -487,14 +489,14 @@ class MapBuilder:
             _grid=PointGrid(points, np.repeat(np.arange(L), counts)),
         )
 
-    def _conflicts(self) -> np.ndarray:
-        """Connectors of one junction conflict when vehicles on them could touch: a truck-sized
-        box (`FOOTPRINT_M`) slid along one centre line overlaps one slid along the other.
-        Connectors that leave the same entry lane do not conflict (their vehicles follow each
-        other)."""
+    def _conflicts(self, footprint_m: tuple[float, float]) -> np.ndarray:
+        """Connectors of one junction conflict when vehicles of `footprint_m` (length, width m)
+        on them could touch: such a box slid along one centre line overlaps one slid along the
+        other. Connectors that leave the same entry lane do not conflict (their vehicles follow
+        each other)."""
         L = len(self.lanes)
         out = np.zeros((L, L), bool)
-        fl, fw = FOOTPRINT_M
+        fl, fw = footprint_m
         for j in self.junctions:
             c = list(j.connectors)
             for x, a in enumerate(c):

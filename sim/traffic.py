@@ -8,9 +8,10 @@ and carries the next `K` lanes it will drive (`path`). Per step, for all actors 
 - hold points: an actor stops at the stop line of a junction entry until the junction grants it
   passage: red lights hold it (yellow too unless it cannot stop comfortably), stop signs hold it
   until it has stopped; the grant requires every conflicting connector (a truck-sized swept box
-  test at map build) to be clear, the exit to have room and no higher-ranked vehicle to be due
-  within `yield_time_s`; ranks: straight before permissive left, major road before minor, first
-  stopped first served at all-way stops, and anyone who waited `patience_s` goes first;
+  test at map build, a car-sized one between two cars) to be clear, the exit to have room and
+  no higher-ranked vehicle to be due within `yield_time_s`; ranks: straight before permissive
+  left, major road before minor, first stopped first served at all-way stops, and anyone who
+  waited `patience_s` goes first;
 - near the start of a connector an occupant also stands on its sibling connectors (those
   leaving the same entry lane), so followers keep their distance until the paths diverge;
 - free obstacles (pedestrians on the road, the ego off its lane or in a junction) stop an actor
@@ -31,6 +32,7 @@ import numpy as np
 
 from sim.actors import ActorTable, IdSource
 from sim.map import Map
+from sim.map_builder import CAR_FOOTPRINT_M
 from sim.types import ActorKind, Controller, LaneKind, LightState
 
 K = 3  # lanes of look-ahead path
@@ -41,6 +43,7 @@ TRUCK_MIN_LIMIT_MPS = 60 / 3.6
 PATIENCE_RANK = 10  # added to the rank of a vehicle that ran out of patience
 FULL_STOP_MPS = 0.1  # a stop at a stop sign counts below this speed (the leaderboard's)
 FAR = 1e4
+CAR_HALF_M = CAR_FOOTPRINT_M[0] / 2  # longer vehicles use the truck conflict matrix
 
 
 @dataclass(frozen=True)
@@ -476,7 +479,7 @@ class Traffic:
         ask &= gap >= hold_gap - 0.5  # first in line
         ask_rows = np.flatnonzero(ask)
         if len(ask_rows):
-            self._grant(ask_rows, occ_lane, first_rear, may_go, t)
+            self._grant(ask_rows, occ_lane, occ[2], first_rear, may_go, t)
         hold = entering & ~self.granted & (hold_gap < gap)
         gap = np.where(hold, hold_gap, gap)
         v_lead = np.where(hold, 0.0, v_lead)
@@ -506,27 +509,42 @@ class Traffic:
             self._lane_changes(gap, v_lead, s_lane, s_rear, occ_s[order])
         self._update_pose()
 
-    def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, first_rear: np.ndarray,
-               may_go: np.ndarray, t: float) -> None:
+    def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, occ_half: np.ndarray,
+               first_rear: np.ndarray, may_go: np.ndarray, t: float) -> None:
         """Give junction passage to requesters whose movement is clear, best rank first.
 
         Clear: no conflicting connector holds an occupant or a grant, the exit lane has room
         for the vehicle, and no higher-ranked vehicle allowed to go (`may_go` (T,)) will reach
-        a conflicting connector within `yield_time_s`. A vehicle that has waited at its line
-        longer than `patience_s` outranks everyone (major-road traffic lets it in, so a busy
-        road cannot starve a side road). Requesters are served by rank, then by how long they
-        waited; each grant blocks the later requesters it conflicts with, and so does a
-        requester that ran out of patience but is not clear yet: it reserves its movement, so
-        that the conflicting flow is held at its line until the junction has cleared for it
-        (otherwise a steady flow, each vehicle asking before the last has left, would hold it
-        forever).
+        a conflicting connector within `yield_time_s`. Two movements conflict by the truck
+        matrix (`LaneTable.conflict`) when either vehicle is longer than a car (`occ_half`:
+        half lengths m of the occupants `occ_lane`), by the car one (`conflict_car`) otherwise:
+        a car turning right beside a car going straight leaves it room. A vehicle that has
+        waited at its line longer than `patience_s` outranks everyone (major-road traffic lets
+        it in, so a busy road cannot starve a side road). Requesters are served by rank, then
+        by how long they waited; each grant blocks the later requesters it conflicts with, and
+        so does a requester that ran out of patience but is not clear yet: it reserves its
+        movement, so that the conflicting flow is held at its line until the junction has
+        cleared for it (otherwise a steady flow, each vehicle asking before the last has left,
+        would hold it forever).
         """
         lt = self.lt
         conn = self.path[ask, 1]
+        long_ask = self.half[ask] > CAR_HALF_M
+        # own[i]: the connectors movement i conflicts with when the other vehicle is a car;
+        # against a longer one the truck matrix applies (truck rows are a superset)
+        own = lt.conflict_car[conn]
+        if long_ask.any():
+            own = np.where(long_ask[:, None], lt.conflict[conn], own)
         taken = np.zeros(self.pad + 1, bool)
-        taken[occ_lane[self.is_conn_pad[occ_lane]]] = True
+        taken_long = np.zeros(self.pad + 1, bool)
+        on_conn = self.is_conn_pad[occ_lane]
+        taken[occ_lane[on_conn]] = True
+        taken_long[occ_lane[on_conn & (occ_half > CAR_HALF_M)]] = True
         taken[self.path[self.granted, 1]] = True
-        free = ~(lt.conflict[conn] & taken[:-1]).any(axis=1)
+        taken_long[self.path[self.granted & (self.half > CAR_HALF_M), 1]] = True
+        free = ~(own & taken[:-1]).any(axis=1)
+        if taken_long[:-1].any():
+            free &= ~(lt.conflict[conn] & taken_long[:-1]).any(axis=1)
         free &= first_rear[self.path[ask, 2]] >= self.length[ask] + 3.0
         # a movement also waits for higher-ranked traffic that will reach a conflicting
         # connector before it could clear the junction (a minor road yields to the major one)
@@ -536,22 +554,29 @@ class Traffic:
                                             PATIENCE_RANK, 0)
         if len(coming) and free.any():
             c_conn = self.path[coming, 1]
+            pair = own[:, c_conn]
+            c_long = self.half[coming] > CAR_HALF_M
+            if c_long.any():
+                pair[:, c_long] = lt.conflict[np.ix_(conn, c_conn[c_long])]
             outranked = lt.priority[c_conn][None, :] > rank[:, None]
-            free &= ~(lt.conflict[conn][:, c_conn] & outranked).any(axis=1)
+            free &= ~(pair & outranked).any(axis=1)
         patient = rank >= PATIENCE_RANK
         if not (free | patient).any():
             return
         order = np.lexsort((self.wait_since[ask], -rank))
         blocking: list[int] = []  # connectors granted or reserved in this round
+        blocking_long: list[int] = []  # those of them driven by vehicles longer than a car
         for r in order.tolist():
             c = conn[r]
-            if blocking and lt.conflict[c, blocking].any():
+            if blocking and (own[r, blocking].any() or (
+                    blocking_long and lt.conflict[c, blocking_long].any())):
                 continue
+            if free[r] or patient[r]:
+                blocking.append(c)
+                if long_ask[r]:
+                    blocking_long.append(c)
             if free[r]:
                 self.granted[ask[r]] = True
-                blocking.append(c)
-            elif patient[r]:
-                blocking.append(c)
 
     def _advance(self, rows: np.ndarray) -> None:
         """Move actors past their lane end onto the next path lane, or despawn at dead ends."""

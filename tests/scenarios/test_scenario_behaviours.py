@@ -330,3 +330,34 @@ def test_lane_flows_on_target_lanes(highway: World, name: str) -> None:
     for lane, v in speeds.items():
         expect = min(float(sc.p("flow_speed")), float(lt.speed_limit[lane]))
         assert np.median(v) == pytest.approx(expect, abs=1.0), lane
+
+
+def test_hard_brake_stops_the_road_traffic_ahead(highway: World) -> None:
+    """At the brake command every background car ahead of the ego on its road's lanes within
+    the background activity's radius stops with the lead for the whole stop; cars behind the
+    ego or beyond the radius are left to drive (the leaderboard's StopFrontVehicles)."""
+    route = highway_lane_route(highway, "right")
+    lane = int(route.lanes[0])
+    side = side_lane(highway.map, lane, "right")
+    s0 = float(route.s[0])
+    sc = make_scenario("HardBreakRoute", "h", trigger_at(route, 2),
+                       {"speed": 10.0, "stop_duration_s": 6.0})
+    cars: dict[str, int] = {}
+    speeds: dict[str, list[tuple[float, float]]] = {}
+
+    def check(w: World, k: int) -> None:
+        tr = w.traffic
+        if k == 0:  # all at the ego's speed: their offsets from the ego hold until the brake
+            for name, ln, ds in (("ahead", lane, 45.0), ("beside_ahead", side, 30.0),
+                                 ("beside_behind", side, -20.0), ("far", lane, 100.0)):
+                cars[name] = tr.place([ln], s0 + ds, 10.0, v_des=10.0, role=0)
+        for name, aid in cars.items():
+            speeds.setdefault(name, []).append((w.t - sc.t_trigger, float(tr.v[row_of(tr, aid)])))
+
+    run(highway, sc, route, 260, check=check, cruise=10.0, ego_speed=10.0)
+    assert set(sc.stopping) == {sc.lead, cars["ahead"], cars["beside_ahead"]}
+    brake, end = float(sc.p("brake_after_s")), 2.0 + float(sc.p("stop_duration_s"))
+    for name in ("ahead", "beside_ahead"):
+        assert all(v == 0.0 for t, v in speeds[name] if brake + 2.5 < t < end), name
+        assert max(v for t, v in speeds[name] if t > end + 1.5) > 1.0, f"{name} never restarted"
+    assert min(v for _t, v in speeds["far"]) > 9.0

@@ -191,14 +191,20 @@ def test_trigger_starts_within_5m(urban: World) -> None:
     assert seen and 35.0 - 1.0 <= seen[0] <= 40.0
 
 
-def test_hard_brake_lead_stops(urban: World) -> None:
+def test_hard_brake_lead_stops_for_the_duration_then_drives_on(urban: World) -> None:
+    """The lead drives at its lane's limit (the default speed), stops, stands until
+    `stop_duration_s` after the brake command (the leaderboard's Idle(10) after
+    StopFrontVehicles), then drives on."""
     route = straight_route(urban)
-    sc = make_scenario("HardBreakRoute", "h", trigger_at(route, 3), {"stop_duration_s": 3.0})
-    speeds: list[float] = []
-    run(urban, sc, route, 120, check=lambda w, k: speeds.append(
-        float(w.traffic.v[row_of(w.traffic, sc.lead)])))
-    assert max(speeds[:30]) > 8.0 and min(speeds) == 0.0
-    assert all(v == 0.0 for v in speeds[-40:])
+    sc = make_scenario("HardBreakRoute", "h", trigger_at(route, 3), {"stop_duration_s": 4.0})
+    speeds: list[tuple[float, float]] = []
+    run(urban, sc, route, 180, check=lambda w, k: speeds.append(
+        (w.t - sc.t_trigger, float(w.traffic.v[row_of(w.traffic, sc.lead)]))))
+    limit = float(urban.map.lanes.speed_limit[route.lanes[sc.route_index_at(sc.trigger_arc)]])
+    assert speeds[0][1] == pytest.approx(limit, abs=0.5)
+    brake, end = float(sc.p("brake_after_s")), 2.0 + float(sc.p("stop_duration_s"))
+    assert all(v == 0.0 for t, v in speeds if brake + 3.0 < t < end)
+    assert max(v for t, v in speeds if t > end + 1.0) > 1.0, "the lead never drove on"
 
 
 def test_cut_in_enters_ego_lane_ahead(urban: World) -> None:

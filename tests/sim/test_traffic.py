@@ -297,3 +297,45 @@ def test_yellow_near_goes_far_stops(urban: World) -> None:
     rf = row(tr, far)
     assert tr.lane[rf] == lf and tr.v[rf] < 0.1, "the far car did not stop on yellow"
     assert front_far <= lt.hold_s[lf] + 0.1
+
+
+def _truck_only_conflict(w: World) -> tuple[list[int], list[int]]:
+    """(path A, path B) through one signalized junction from two entry lanes whose connectors
+    conflict for trucks (their 8 m bodies swing wide) but not for cars, B's connector's
+    siblings leaving A's connector room as well."""
+    m, lt = w.map, w.map.lanes
+    for jid in junctions_of(m, JunctionControl.SIGNALIZED):
+        conns = [c for c in m.junctions[jid].connectors if lt.kind[c] == LaneKind.DRIVING]
+        for a in conns:
+            for b in conns:
+                ea, eb = int(lt.predecessors[a, 0]), int(lt.predecessors[b, 0])
+                if ea == eb or not lt.conflict[a, b] or lt.conflict_car[a, b]:
+                    continue
+                siblings = [c for c in lt.successors[eb] if c >= 0]
+                if lt.conflict_car[a, siblings].any():
+                    continue
+                return ([ea, a, int(lt.successors[a, 0])], [eb, b, int(lt.successors[b, 0])])
+    raise AssertionError("no movements that conflict for trucks only")
+
+
+def test_conflicts_for_cars_are_a_subset_of_those_for_trucks(urban: World) -> None:
+    lt = urban.map.lanes
+    assert not (lt.conflict_car & ~lt.conflict).any()
+    assert (lt.conflict & ~lt.conflict_car).any(), "every truck conflict is a car one too"
+
+
+@pytest.mark.parametrize(("length", "width", "granted"), [(4.6, 1.9, True), (8.0, 2.5, False)])
+def test_grant_beside_a_car_but_not_a_truck_on_a_wide_turn(urban: World, length: float,
+                                                            width: float, granted: bool) -> None:
+    """A car at its line is given passage while a car drives a movement that only a truck's
+    swept body would touch (a right turn from the lane beside), not while a truck drives it."""
+    w, lt = urban, urban.map.lanes
+    path_a, path_b = _truck_only_conflict(w)
+    w.signals.force(_junction_lights(w, int(lt.junction[path_a[1]])), LightState.GREEN)
+    tr = w.traffic
+    a = place(tr, path_a, lt.hold_s[path_a[0]] - 2.3 - 1.0, 0.0)
+    b = place(tr, path_b[1:], 1.0 + length / 2, 2.0, v_des=2.0, length=length, width=width)
+    for _ in range(10):
+        w.step(0.0, 0.0, 1.0)
+        assert tr.lane[row(tr, b)] == path_b[1]
+    assert bool(tr.granted[row(tr, a)]) is granted
