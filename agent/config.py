@@ -27,8 +27,9 @@ class AgentConfig:
     with `gru_hidden` units rolls out `n_waypoints` waypoints. `direct_decision`: the
     "direct decision" variant, one head for the final decision instead of the CoT heads.
 
-    Losses: focal loss with `focal_alpha` (weight of every class but class 0, the default one:
-    false / none / speed limit) and `focal_gamma`; waypoint L1 with weight `waypoint_weight`,
+    Losses: focal loss with `focal_alpha` (weight of the positives of the binary heads; the
+    multi-class heads are not weighted: agent.losses.focal_loss) and `focal_gamma`; waypoint
+    L1 with weight `waypoint_weight`,
     per-waypoint weights falling linearly from `waypoint_near_weight` (first) to
     `waypoint_far_weight` (last) and axis weights `waypoint_axis_weights` (x forward, y lateral).
     """

@@ -60,15 +60,15 @@ def _ttc_s(distance_m: float, rel_speed_kmh: float) -> float:
 
 
 def predict_class(logits: torch.Tensor, focal_alpha: float | None = None) -> torch.Tensor:
-    """Class indices (B,) of a head's logits (B, K). With `focal_alpha` (the training's), the
-    prior shift of the alpha-weighted loss is undone first: training with weight a_c on class c
-    inflates its odds by a_c (the minimiser of a class-weighted loss is p_c a_c / sum_k p_k
-    a_k), so argmax(logits - log a_c) picks the most probable class. Without it a 0.95 / 0.05
-    weighting turns every unsure "no hazard" into a hazard."""
-    if focal_alpha is None:
+    """Class indices (B,) of a head's logits (B, K). With `focal_alpha` (the training's), a
+    binary head's prior shift from the alpha-weighted loss is undone first: training with
+    weight a_c on class c inflates its odds by a_c (the minimiser of a class-weighted loss is
+    p_c a_c / sum_k p_k a_k), so argmax(logits - log a_c) picks the most probable class; the
+    focal term bends this further, so it is an option (agent.losses weighs binary heads only,
+    so multi-class heads are never corrected)."""
+    if focal_alpha is None or logits.shape[1] != 2:
         return logits.argmax(dim=1)
-    a = torch.full((logits.shape[1],), float(focal_alpha), device=logits.device)
-    a[0] = 1.0 - focal_alpha
+    a = torch.tensor([1.0 - focal_alpha, focal_alpha], device=logits.device)
     return (logits.float() - a.log()).argmax(dim=1)
 
 

@@ -55,7 +55,7 @@ class DriverConfig:
     every_ticks: int = 5
     threads: int = 1
     seed: int = 0
-    prior_correction: bool = True  # agent.decision.predict_class: undo the focal alpha
+    prior_correction: bool = False  # agent.decision.predict_class: undo the focal alpha
 
     def __post_init__(self) -> None:
         if self.every_ticks < 1 or FRAME_GAP_TICKS % self.every_ticks:

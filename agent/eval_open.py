@@ -20,11 +20,11 @@ from agent.model import model_inputs
 
 
 def collect(model: nn.Module, loader: DataLoader, device: torch.device,
-            prior_correction: bool = True) -> dict[str, np.ndarray]:
+            prior_correction: bool = False) -> dict[str, np.ndarray]:
     """Predictions and labels over a loader: final_pred / final_gt (N,), pred_wp / gt_wp
     (N, L, 2), path_class (N,), and "pred:<aspect>" / "gt:<aspect>" (N,) for every CoT class
-    head of the model. Classes by `agent.decision.predict_class`, with the focal-alpha prior
-    correction unless `prior_correction` is False (plain argmax)."""
+    head of the model. Classes by `agent.decision.predict_class`: plain argmax, or with the
+    focal-alpha prior correction of the binary heads when `prior_correction`."""
     alpha = model.cfg.focal_alpha if prior_correction else None
     parts: dict[str, list[np.ndarray]] = {}
     model.eval()
@@ -47,7 +47,7 @@ def collect(model: nn.Module, loader: DataLoader, device: torch.device,
 
 
 def evaluate(model: nn.Module, loader: DataLoader, device: torch.device,
-             prior_correction: bool = True) -> dict:
+             prior_correction: bool = False) -> dict:
     """`agent.metrics.open_loop_table` of the model's predictions over the loader."""
     c = collect(model, loader, device, prior_correction)
     aspects = [k.split(":", 1)[1] for k in c if k.startswith("pred:")]
@@ -116,8 +116,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batch-size", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None)
-    ap.add_argument("--no-prior-correction", action="store_true",
-                    help="plain argmax (no undoing of the focal alpha weighting)")
+    ap.add_argument("--prior-correction", action="store_true",
+                    help="undo the focal alpha weighting of the binary heads before argmax")
     args = ap.parse_args(argv)
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     tables: dict[str, dict] = {}
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
                             batch_size=args.batch_size, num_workers=args.workers)
         run, _ = run_and_weights(ckpt)
         name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"
-        tables[name] = evaluate(model, loader, device, not args.no_prior_correction) | {
+        tables[name] = evaluate(model, loader, device, args.prior_correction) | {
             "ckpt": str(ckpt)}
         print(json.dumps(tables[name] | {"split": args.split}))
     md = markdown(tables, args.split)

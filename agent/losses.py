@@ -14,12 +14,16 @@ from agent.heads import class_heads, regression_heads
 
 def focal_loss(logits: torch.Tensor, target: torch.Tensor, alpha: float, gamma: float
                ) -> torch.Tensor:
-    """Mean multi-class focal loss -a_t (1 - p_t)^gamma log p_t of logits (B, K) against class
-    indices (B,), p = softmax(logits). a_t = alpha for targets > 0 and 1 - alpha for class 0
-    (false / none / the default decision). With K = 2 this is the binary (sigmoid) focal loss
-    of the logit difference, whose alpha weighs the positives."""
+    """Mean focal loss -a_t (1 - p_t)^gamma log p_t of logits (B, K) against class indices
+    (B,), p = softmax(logits). Binary heads (K = 2: the binary sigmoid focal loss of the logit
+    difference) weigh positives by alpha and negatives by 1 - alpha, as the paper's alpha 0.95
+    does; multi-class heads have no positive class to weigh (a_t = 1): weighting class 0 by
+    0.05 there made the default decisions (speed limit, none) all but unpredictable."""
     logp = F.log_softmax(logits.float(), dim=1).gather(1, target.long().unsqueeze(1)).squeeze(1)
-    a = torch.where(target > 0, alpha, 1.0 - alpha)
+    if logits.shape[1] == 2:
+        a = torch.where(target > 0, alpha, 1.0 - alpha)
+    else:
+        a = torch.ones_like(logp)
     return (-a * (1.0 - logp.exp()).pow(gamma) * logp).mean()
 
 

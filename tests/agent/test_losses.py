@@ -97,3 +97,14 @@ def test_direct_variant_overfits_its_decision_head():
     first, last, acc0, acc = _overfit(cfg)
     assert set(first) == {"final_decision", "waypoints", "total"}
     assert last["total"] < 0.5 * first["total"] and acc > acc0
+
+
+def test_multi_class_heads_are_not_alpha_weighted():
+    logits = torch.zeros(2, 3)
+    a = focal_loss(logits, torch.tensor([0, 0]), alpha=0.95, gamma=2.0)
+    b = focal_loss(logits, torch.tensor([2, 1]), alpha=0.95, gamma=2.0)
+    assert torch.isclose(a, b)  # class 0 costs what any class costs
+    binary = torch.zeros(1, 2)
+    pos = focal_loss(binary, torch.tensor([1]), alpha=0.95, gamma=2.0)
+    neg = focal_loss(binary, torch.tensor([0]), alpha=0.95, gamma=2.0)
+    assert torch.isclose(pos / neg, torch.tensor(19.0))
