@@ -28,7 +28,13 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from agent.augment import StaticVideoAugment
-from agent.checkpoint import BEST_FILE, load_train_state, save_model, save_train_state
+from agent.checkpoint import (
+    BEST_FILE,
+    load_model,
+    load_train_state,
+    save_model,
+    save_train_state,
+)
 from agent.config import AgentConfig, get_config
 from agent.data import open_split, write_dataset_info
 from agent.eval_open import evaluate, macro_f1
@@ -64,11 +70,14 @@ def _distributed() -> tuple[int, int, torch.device]:
 
 
 def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
-          val_set: Dataset | None = None, log: Callable[[str], None] = print) -> DriveCoTAgent:
+          val_set: Dataset | None = None, log: Callable[[str], None] = print,
+          init: Path | None = None) -> DriveCoTAgent:
     """Trains (or resumes the run in `run`) and returns the trained model."""
     rank, world, device = _distributed()
     torch.manual_seed(tcfg.seed)
     model = DriveCoTAgent(cfg).to(device)
+    if init is not None:  # fine-tuning: start from another run's weights (same architecture)
+        model.load_state_dict(load_model(init, device).state_dict())
     sampler = DistributedSampler(train_set, shuffle=True, seed=tcfg.seed) if world > 1 else None
     loader = DataLoader(train_set, batch_size=tcfg.batch_size, shuffle=sampler is None,
                         sampler=sampler, num_workers=tcfg.workers, drop_last=True,
@@ -171,6 +180,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--static-video", action="store_true",
                     help="add the static-video copies of collision samples (fine-tuning)")
     ap.add_argument("--no-val", action="store_true", help="skip the val split after each epoch")
+    ap.add_argument("--init", type=Path, default=None,
+                    help="start from these weights (RUN or RUN/best.pt): fine-tuning")
     ap.add_argument("--preload", action="store_true",
                     help="decode every frame once into memory (fast epochs at small sizes)")
     args = ap.parse_args(argv)
@@ -183,7 +194,7 @@ def main(argv: list[str] | None = None) -> None:
     write_dataset_info(args.data, args.out)
     tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                        workers=args.workers, log_every=args.log_every)
-    train(cfg, tcfg, train_set, args.out, val_set,
+    train(cfg, tcfg, train_set, args.out, val_set, init=args.init,
           log=lambda s: print(s, file=sys.stderr, flush=True))
 
 
