@@ -19,6 +19,7 @@ import argparse
 import json
 import sys
 import time
+from collections import Counter
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
@@ -134,7 +135,9 @@ def _finish(out: Path, jobs: list[ScenarioJob], cfg: GenerateConfig, failures: l
     write_json(out / INFO, info)
     write_json(out / MANIFEST, manifest)
     remove_parts(out)
+    ends = Counter(parts[i]["meta"]["termination"] for i in ids)
     return {"samples": manifest["total_rows"], "scenarios": len(ids),
+            "terminations": dict(sorted(ends.items())),
             "shards": len(manifest["shards"]),
             "split_samples": {s: report["splits"].get(s, {}).get("samples", 0)
                               for s in SPLIT_ORDER},

@@ -37,6 +37,7 @@ def test_layout_and_summary(tiny):
     out, summary = tiny
     assert summary["status"] == "complete" and summary["failed"] == []
     assert summary["scenarios"] == LIMIT
+    assert sum(summary["terminations"].values()) == LIMIT
     info = json.loads((out / "meta/info.json").read_text())
     manifest = json.loads((out / "meta/manifest.json").read_text())
     assert info["schema_version"] == manifest["schema_version"] == SCHEMA_VERSION
