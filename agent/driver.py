@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +114,20 @@ class CheckpointDriver:
         self.last_cot: CoT | None = None
         self.alpha = self.mcfg.focal_alpha if self.config.prior_correction else None
         torch.set_num_threads(self.config.threads)
+
+    @classmethod
+    def from_config_file(cls, run: str | Path, config_file: str = "") -> CheckpointDriver:
+        """The driver of `run` with DriverConfig fields from a JSON file (drivecot-eval's
+        --agent-config); defaults when `config_file` is empty. Unknown fields raise naming
+        the file."""
+        if not config_file:
+            return cls(run)
+        d = json.loads(Path(config_file).read_text())
+        names = {f.name for f in fields(DriverConfig)}
+        if not isinstance(d, dict) or set(d) - names:
+            raise ValueError(f"{config_file}: expected a JSON object of DriverConfig fields "
+                             f"{sorted(names)}, got {d!r}")
+        return cls(run, DriverConfig(**d))
 
     def reset(self, world_map: Map, route: Route) -> None:
         self.map = world_map

@@ -66,7 +66,7 @@ def _checkpoint(path: str, agent_config: str) -> Driver:
             raise
         raise DriverSpecError(f"--agent ckpt:{path} needs {CHECKPOINT_DRIVER} (the trained-model "
                               "driver), which this checkout does not have yet") from None
-    return getattr(mod, cls_name)(path)
+    return getattr(mod, cls_name).from_config_file(path, agent_config)
 
 
 PREFIXED: dict[str, Callable[[str, str], Driver]] = {"file": _file_agent, "ckpt": _checkpoint}

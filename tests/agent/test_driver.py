@@ -69,3 +69,15 @@ def test_direct_variant_targets(tmp_path):
 def test_bad_inference_rate_is_rejected():
     with pytest.raises(ValueError, match="every_ticks 3 must divide 10"):
         DriverConfig(every_ticks=3)
+
+
+def test_driver_config_from_file(tmp_path):
+    run = _run(tmp_path / "run")
+    conf = tmp_path / "conf.json"
+    conf.write_text(json.dumps({"prior_correction": True, "every_ticks": 2}))
+    d = CheckpointDriver.from_config_file(run, str(conf))
+    assert d.config == DriverConfig(every_ticks=2, prior_correction=True)
+    assert d.alpha == d.mcfg.focal_alpha
+    conf.write_text(json.dumps({"speed": 3}))
+    with pytest.raises(ValueError, match="conf.json: expected a JSON object of DriverConfig"):
+        CheckpointDriver.from_config_file(run, str(conf))
