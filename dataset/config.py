@@ -21,7 +21,8 @@ class GenerateConfig:
     (sim.sensors.camera.RIG_TABLE); lidar: record the default 32-channel LiDAR; jpeg_quality:
     1..100 (lossy: the agent must see the same quality at inference); vehicles / pedestrians:
     background traffic per scenario; lead_m: the ego starts this far (m) before the trigger
-    point along the route, from rest, so it arrives at driving speed; trigger_timeout_s: a
+    point along the route, at `start_speed_share` of its lane's speed limit (from rest where
+    a scenario places it), so it arrives at driving speed; trigger_timeout_s: a
     scenario whose trigger the ego has not reached by then (simulated s) records nothing;
     record_s: the recording window after the trigger (s; cut at the next scenario's trigger
     point); shard_mb: shards are closed once they hold this many MB; seed: the base of every
@@ -34,7 +35,8 @@ class GenerateConfig:
     jpeg_quality: int = 90
     vehicles: int = 30
     pedestrians: int = 15
-    lead_m: float = 60.0
+    lead_m: float = 40.0
+    start_speed_share: float = 0.8
     trigger_timeout_s: float = 60.0
     record_s: float = 20.0
     shard_mb: float = 256.0
@@ -56,6 +58,9 @@ class GenerateConfig:
         if not 1 <= int(self.jpeg_quality) <= 100:
             raise ValueError(f"GenerateConfig: jpeg_quality {self.jpeg_quality!r} must be in "
                              f"1..100")
+        if not 0.0 <= self.start_speed_share <= 1.0:
+            raise ValueError(f"GenerateConfig: start_speed_share {self.start_speed_share!r} "
+                             f"must be in [0, 1]")
         for name in ("lead_m", "trigger_timeout_s", "record_s", "shard_mb"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"GenerateConfig: {name} {getattr(self, name)!r} must be > 0")

@@ -3,11 +3,12 @@
 `plan_jobs` turns route specs into one `ScenarioJob` per scenario (file order, so episode
 indices are stable); `run_job` runs one: it builds the route's world with the scenario's
 weather (the route's weather keyframe nearest the trigger point), cuts the dense route to
-start `lead_m` before the trigger (at the route start for scenarios that place the ego, e.g.
-ParkingExit), runs the expert through `scenarios.runner.run_route` with only that scenario,
-and records the 2 Hz samples of its window (dataset.record). Everything drawn comes from the
-job's seed, a function of the config's seed and the scenario id, so one job gives the same
-rows wherever and whenever it runs.
+start `lead_m` before the trigger with the ego at `start_speed_share` of the lane's limit (at
+the route start, from rest, for scenarios that place the ego, e.g. ParkingExit), runs the
+expert through `scenarios.runner.run_route` with only that scenario, and records the 2 Hz
+samples of its window (dataset.record). Everything drawn comes from the job's seed, a
+function of the config's seed and the scenario id, so one job gives the same rows wherever
+and whenever it runs.
 """
 
 from __future__ import annotations
@@ -130,8 +131,10 @@ def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
     next_arc = (min(later) - float(arc[start])) if later else math.inf
     rec = SampleRecorder(cfg, scenario, next_arc, seed)
     world = World(config)
+    limit_mps = float(world.map.lanes.speed_limit[int(route.lanes[0])])
     res = run_route(config, route, ExpertDriver(), seed, [scenario],
-                    max_s=cfg.trigger_timeout_s + cfg.record_s + 1.0, world=world, on_step=rec)
+                    max_s=cfg.trigger_timeout_s + cfg.record_s + 1.0, world=world, on_step=rec,
+                    start_speed=cfg.start_speed_share * limit_mps)
     table = rec.table(job.scenario_id, job.episode_index)
     meta = {"scenario_id": job.scenario_id, "episode_index": job.episode_index,
             "type": s.type, "name": s.name, "route_id": str(spec.id),

@@ -225,7 +225,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
               town: str = "", out_dir: Path | str | None = None,
               world: World | None = None, driver_name: str | None = None,
               weathers: Keyframes | None = None,
-              on_step: StepHook | None = None) -> RunResult:
+              on_step: StepHook | None = None, start_speed: float = 0.0) -> RunResult:
     """Run `route` with `driver` from `seed` (tick order in the module docstring).
 
     max_s: a hard cap on simulated time (s; termination "max_time"), on top of the route
@@ -235,7 +235,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     the config's weather all along. on_step: called each tick after the driver's step and
     before `World.step`, with (world, driver, scenarios, control): the world is then in the
     state the driver decided on (what a dataset records); a true return ends the run there
-    (termination "stopped", that tick not stepped)."""
+    (termination "stopped", that tick not stepped). start_speed: the ego's speed at the reset
+    (m/s, along its heading; 0 when a scenario places the ego)."""
     t_wall = time.perf_counter()
     world = world or World(world_config)
     start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
@@ -243,7 +244,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         pose = getattr(sc, "start_pose", lambda w, r: None)(world, route)
         if pose is not None:
             start_xy, start_h = np.asarray(pose[0], float), float(pose[1])
-    world.reset(seed, start_xy, start_h)
+            start_speed = 0.0
+    world.reset(seed, start_xy, start_h, float(start_speed))
     kept = []
     for sc in scenarios:  # one scenario that cannot be placed does not end the run
         try:
