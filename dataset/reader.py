@@ -52,7 +52,8 @@ def decode_jpeg(data: bytes, flag: int = cv2.IMREAD_COLOR, size: tuple[int, int]
                 out: np.ndarray | None = None) -> np.ndarray:
     """JPEG bytes -> (3, H, W) uint8 RGB (into `out` when given); decoded with `flag`
     (`reduced_flag`), then resized to `size` (width, height) px when it still differs. The
-    planes come from cv2.split (contiguous copies), far cheaper than a transposing copy."""
+    planes come from cv2.split written into `out`'s planes, far cheaper than a transposing
+    copy."""
     im = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
     if im is None:
         raise ValueError("JPEG does not decode")
@@ -60,8 +61,7 @@ def decode_jpeg(data: bytes, flag: int = cv2.IMREAD_COLOR, size: tuple[int, int]
         im = cv2.resize(im, size, interpolation=cv2.INTER_AREA)
     if out is None:
         out = np.empty((3, *im.shape[:2]), np.uint8)
-    b, g, r = cv2.split(im)
-    out[0], out[1], out[2] = r, g, b
+    cv2.split(im, [out[2], out[1], out[0]])  # B, G, R planes straight into R, G, B
     return out
 
 
