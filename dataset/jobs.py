@@ -32,7 +32,7 @@ from scenarios.runner import run_route
 from sim.config import WorldConfig
 from sim.route import Route
 from sim.sensors.weather import PRESETS, Weather, time_of_day
-from sim.world import World
+from sim.world import World, get_map
 
 
 @dataclass(frozen=True)
@@ -105,9 +105,8 @@ def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
     t0 = time.perf_counter()
     spec, seed = job.route, job_seed(cfg, job.scenario_id)
     map_name, map_seed, map_params = spec.map_spec()
-    probe = World(WorldConfig(map=map_name, map_seed=map_seed, map_params=map_params,
-                              vehicles_count=0, pedestrians_count=0))
-    dense = dense_route(spec, probe.map)
+    dense = dense_route(spec, get_map(WorldConfig(map=map_name, map_seed=map_seed,
+                                                  map_params=map_params)))
     placed, _ = scenarios_on_route(spec, dense)
     mine = [p for p in placed if p.scenario is job.scenario]
     if not mine:

@@ -32,7 +32,7 @@ from expert.forecast import (
 from expert.formulas import collision_horizon_frames, first_waypoint_distance_m, safety_distance_m
 from expert.hazards import SafetyBox, SignalHazards
 from expert.pid import PID
-from expert.route_view import RouteView, to_ego, with_lead_in
+from expert.route_view import RouteView, next_junction, target_point, to_ego, with_lead_in
 from sim.actors import ActorTable
 from sim.collisions import static_id
 from sim.ego import EgoConfig
@@ -115,7 +115,8 @@ class Expert:
             decision = AheadDecision.SPEED_LIMIT
             self.previous_ahead = None
         junction = world.ego_lane >= 0 and lt.junction[world.ego_lane] >= 0
-        junction_m, command = self._next_junction(half_len, bool(junction))
+        junction_m, command = next_junction(self.view, self.in_junction,
+                                            cfg.command_lookahead_m, half_len, bool(junction))
         d_wpt = first_waypoint_distance_m(kmh, cfg)
         plan = self._plan(e.xy, e.heading, d_wpt)
         cot = CoT(
@@ -146,21 +147,6 @@ class Expert:
         return control, cot
 
     # ---- parts ------------------------------------------------------------------------------
-    def _next_junction(self, half_len: float, inside: bool) -> tuple[float, RoadOption]:
-        """Distance from the ego's front to the next junction entry on the route (0 inside,
-        inf beyond the look-ahead) and the command there (else the current command)."""
-        v = self.view
-        sl = v.span(self.cfg.command_lookahead_m)
-        route = v.route
-        here = RoadOption(int(route.options[v.i]))
-        hits = np.flatnonzero(self.in_junction[sl])
-        if inside:
-            return 0.0, here
-        if len(hits) == 0:
-            return math.inf, here
-        j = sl.start + int(hits[0])
-        return max(float(v.s[j] - v.progress_m) - half_len, 0.0), RoadOption(int(route.options[j]))
-
     def _route_lanes(self, ahead_m: float) -> np.ndarray:
         lanes = self.view.route.lanes[self.view.span(ahead_m)]
         _, first = np.unique(lanes, return_index=True)
@@ -174,8 +160,7 @@ class Expert:
         s0 = v.progress_m + d_wpt
         s = s0 + cfg.waypoint_spacing_m * np.arange(cfg.n_waypoints)
         wpts = to_ego(v.points_at(s), xy, heading)
-        target = to_ego(v.points_at(np.array([v.progress_m + cfg.target_point_m])), xy,
-                        heading)[0]
+        target = target_point(v, xy, heading, cfg.target_point_m)
         opts = v.route.options[v.span(d_wpt + cfg.n_waypoints * cfg.waypoint_spacing_m)]
         if ((opts == RoadOption.CHANGELANELEFT) | (opts == RoadOption.CHANGELANERIGHT)).any():
             path = PathClass.LANE_CHANGE
