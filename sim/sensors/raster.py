@@ -245,42 +245,46 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
                    detail_m: float) -> ProjectedFaces:
     """The faces of `fs` in visible groups (gvis (G,) bool) that face the camera, touch the
     frustum and are big and near enough, projected (clipped at the near plane and the guard
-    band where they cross it). Works vertex-major ((k, n) arrays), so that reductions over a
-    face's k vertices run over the leading axis."""
+    band where they cross it). Works vertex-major ((3, k, n) camera-frame x, y, z and (2, k, n)
+    pixel u, v arrays), so that reductions over a face's k vertices run over one axis and
+    each filter is one `take` of the last axis."""
     k = fs.verts.shape[1]
     idx = np.flatnonzero(gvis[fs.group])
-    front = fs.normal[idx] @ cam_w > fs.offset[idx]
-    idx = idx[front]
+    idx = idx[fs.normal[idx] @ cam_w > fs.offset[idx]]
     vt = fs.verts[idx].transpose(1, 0, 2)  # (k, n, 3)
-    x, y, z = (vt @ R[j] + t[j] for j in range(3))  # (k, n) camera frame
-    tx = (W / 2 + 2) / K[0, 0]
-    ty = (H / 2 + 2) / K[1, 1]
-    # out-codes: a face is culled when all its vertices are out on the same side
-    code = ((z < NEAR_M) * np.uint8(1) | (z > far_m) * np.uint8(2) | (x > z * tx) * np.uint8(4)
-            | (-x > z * tx) * np.uint8(8) | (y > z * ty) * np.uint8(16)
-            | (-y > z * ty) * np.uint8(32))
-    keep = np.bitwise_and.reduce(code, axis=0) == 0
-    near = (np.bitwise_or.reduce(code[:, keep], axis=0) & 1) != 0
-    idx, x, y, z = idx[keep], x[:, keep], y[:, keep], z[:, keep]
-    zc = np.maximum(z, NEAR_M)
-    u = x * (K[0, 0] / zc) + K[0, 2]
-    w = y * (K[1, 1] / zc) + K[1, 2]
-    depth = z.mean(0)
-    box = np.array([u.min(0), u.max(0), w.min(0), w.max(0)])  # (4, n)
+    c = np.empty((3, k, len(idx)))  # camera frame x, y, z
+    for j in range(3):
+        np.matmul(vt, R[j], out=c[j])
+    c += t[:, None, None]
+    x, y, z = c
+    # culled when all its vertices are out beyond the same frustum plane
+    zx, zy = z * ((W / 2 + 2) / K[0, 0]), z * ((H / 2 + 2) / K[1, 1])
+    z_lo = z.min(0)
+    keep = np.flatnonzero((z.max(0) >= NEAR_M) & (z_lo <= far_m) & ((x - zx).min(0) <= 0.0)
+                          & ((x + zx).max(0) >= 0.0) & ((y - zy).min(0) <= 0.0)
+                          & ((y + zy).max(0) >= 0.0))
+    idx, c, near = idx[keep], c.take(keep, 2), z_lo[keep] < NEAR_M
+    f = K[[0, 1], [0, 1]][:, None, None]
+    uv = c[:2] * (f / np.maximum(c[2], NEAR_M)) + K[:2, 2][:, None, None]  # (2, k, n) px
+    depth = c[2].sum(0) / k
+    box = np.empty((4, len(idx)))  # rows u min, u max, v min, v max
+    uv.min(1, out=box[0::2])
+    uv.max(1, out=box[1::2])
     bad = near | (np.abs(box - [[W / 2], [W / 2], [H / 2], [H / 2]]) > GUARD).any(0)
     # drop faces smaller than min_area_px (lamps: a tenth of it) unless they need clipping
+    u, w = uv
     area = 0.5 * np.abs((u[:-1] * w[1:] - u[1:] * w[:-1]).sum(0) + u[-1] * w[0] - u[0] * w[-1])
     ok = bad | (area >= np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px))
     ok &= ~fs.detail[idx] | (depth < detail_m)
-    idx, depth, bad, box, area = idx[ok], depth[ok], bad[ok], box[:, ok], area[ok]
-    x, y, z, u, w = x[:, ok], y[:, ok], z[:, ok], u[:, ok], w[:, ok]
+    ok = np.flatnonzero(ok)
+    idx, depth, bad, box, area = idx[ok], depth[ok], bad[ok], box.take(ok, 1), area[ok]
     fix = float(1 << SHIFT)
     nv = fs.nverts[idx].astype(np.int64)
     clipped: dict[int, np.ndarray] = {}
     lo = np.array([W / 2 - GUARD, H / 2 - GUARD])
     hi = np.array([W / 2 + GUARD, H / 2 + GUARD])
     for i in np.flatnonzero(bad).tolist():
-        p = clip_near(np.stack([x[: nv[i], i], y[: nv[i], i], z[: nv[i], i]], 1))
+        p = clip_near(c[:, : nv[i], ok[i]].T)
         if len(p) >= 3:
             depth[i] = p[:, 2].mean()
             p = clip_rect(np.stack([K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2],
@@ -290,17 +294,18 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
         clipped[i] = p[:, :2] * fix + 0.5
     P = max([k] + [len(q) for q in clipped.values()])
     pts = np.empty((len(idx), P, 2), np.int32)
-    pts[:, :k, 0] = (u * fix + 0.5).T
-    pts[:, :k, 1] = (w * fix + 0.5).T
+    pts[:, :k] = (uv.take(ok, 2) * fix + 0.5).T
     pts[:, k:] = pts[:, k - 1: k]
     for i, q in clipped.items():
         nv[i] = len(q)
         if len(q):
             pts[i, : len(q)] = q
             pts[i, len(q):] = pts[i, len(q) - 1]
-    drawn = nv >= 3
-    return ProjectedFaces(idx[drawn], pts[drawn], nv[drawn], depth[drawn], box[:, drawn],
-                      area[drawn])
+    if clipped and (nv < 3).any():
+        drawn = np.flatnonzero(nv >= 3)
+        return ProjectedFaces(idx[drawn], pts[drawn], nv[drawn], depth[drawn], box[:, drawn],
+                              area[drawn])
+    return ProjectedFaces(idx, pts, nv, depth, box, area)
 
 
 OCCLUDERS = 16  # the largest drawn faces a camera tests every earlier face against
@@ -361,25 +366,24 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
     one the ray meets beyond the centre before it (key below)."""
     key = np.full(len(groups), np.inf)
     key[visible] = groups.distance(cam_xy, visible)
-    half = groups.half[visible]
-    big = half.max(1) > BIG_M
+    big = groups.half[visible].max(1) > BIG_M
     B, Sg = visible[big], visible[~big]
     if len(B) == 0 or len(Sg) == 0:
         return key
-    d = groups.xy[Sg] - cam_xy  # (S, 2) rays, t = 1 at the centres
+    # the camera and the rays in each big footprint's frame: axis 0 along, 1 across it
     c, s = np.cos(groups.yaw[B]), np.sin(groups.yaw[B])
     o = cam_xy - groups.xy[B]  # (B, 2)
-    t_lo, t_hi = [], []
-    for oa, da, h in ((o[:, 0] * c + o[:, 1] * s, d[:, :1] * c + d[:, 1:] * s, groups.half[B, 0]),
-                      (-o[:, 0] * s + o[:, 1] * c, -d[:, :1] * s + d[:, 1:] * c,
-                       groups.half[B, 1])):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ta, tb = (-h - oa) / da, (h - oa) / da
-        inside = np.abs(oa) <= h
-        par = da == 0
-        t_lo.append(np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)))
-        t_hi.append(np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)))
-    tmin, tmax = np.maximum(*t_lo), np.minimum(*t_hi)
+    o = np.stack([o[:, 0] * c + o[:, 1] * s, o[:, 1] * c - o[:, 0] * s])[:, None]  # (2, 1, B)
+    d = groups.xy[Sg] - cam_xy  # (S, 2) rays, t = 1 at the centres
+    dx, dy = d[:, :1], d[:, 1:]
+    d = np.stack([dx * c + dy * s, dy * c - dx * s])  # (2, S, B)
+    h = groups.half[B].T[:, None]  # (2, 1, B)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (-h - o) / d, (h - o) / d
+    par = d == 0  # parallel to a slab: inside it for every t or for none
+    inside = np.abs(o) <= h
+    tmin = np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)).max(0)
+    tmax = np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)).min(0)
     hit = tmax >= np.maximum(tmin, 0.0)
     kb = key[B][None, :]
     lower = np.where(hit & (tmax <= 1.0), kb + 0.01, -np.inf).max(1)  # big one in front
@@ -401,7 +405,9 @@ def painted_faces(scene: Scene, spec: CameraSpec, w2c: np.ndarray, far_m: float,
     gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
     pr = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis, detail_m)
     fg = fs.group[pr.face]
-    gkey = painter_keys(scene.groups, cam_w[:2], np.unique(fg))
+    drawn = np.zeros(len(scene.groups), bool)
+    drawn[fg] = True
+    gkey = painter_keys(scene.groups, cam_w[:2], np.flatnonzero(drawn))
     return pr, np.lexsort((fs.rank[pr.face], -gkey[fg]))
 
 
