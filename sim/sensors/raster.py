@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from sim.sensors.camera import CameraSpec
-from sim.sensors.scene import FaceSet, Scene
+from sim.sensors.scene import FaceSet, GroundTexture, Scene
 from sim.sensors.semantic import SemanticClass
 from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look
 from sim.sensors.weather import look as weather_look
@@ -39,6 +39,7 @@ NEAR_M = 0.1
 SKY_DEPTH_M = 1000.0  # CARLA's depth camera far value
 MIP_DEPTH_M = 25.0  # ground rows farther than this sample the 1/4 resolution texture
 SHIFT = 4  # fixed-point bits for OpenCV drawing
+GROUND_TILE_PX = (32, 32)  # rows, columns: ground blocks skipped when a face will cover them
 GUARD = 8000.0  # px: projected vertices beyond this band around the image get clipped in 2D
 
 
@@ -64,6 +65,9 @@ class _SpecConst:
     row_mip: int  # rows [row_ground, row_mip) use the low-res texture
     haze_rows: tuple[int, int]
     haze_weights: tuple[np.ndarray, np.ndarray]  # (rows, W) float32 1 - a, a: blend to horizon
+    bands: np.ndarray  # (b, 3) int64 ground row bands: texture level, first row, end row
+    col_edges: np.ndarray  # (c + 1,) int64 ground tile column edges px (0 .. W)
+    tile_box: np.ndarray  # (5, b c) ground tiles' pixel boxes (u min, u max, v min, v max, 1)
 
 
 CACHE_SIZE = 64  # entries per cache of per-spec / per-look constants
@@ -104,7 +108,15 @@ def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
     h0, h1 = (int(far_rows[0]), int(far_rows[-1]) + 1) if len(far_rows) else (r_g, r_g)
     a = np.clip((depth[h0:h1] - haze0) / (far_m - haze0), 0.0, 1.0) * mask[h0:h1]
     a = (0.85 * a).astype(np.float32)
-    sc = _SpecConst(K, depth, mask, r_g, r_a, r_mip, (h0, h1), (1.0 - a, a))
+    bands = [(level, r, min(r + GROUND_TILE_PX[0], r1)) for level, r0, r1 in
+             ((1, r_g, r_mip), (0, r_mip, H)) for r in range(r0, r1, GROUND_TILE_PX[0])]
+    bands_a = np.array(bands, np.int64).reshape(-1, 3)
+    cols = np.append(np.arange(0, W, GROUND_TILE_PX[1]), W)
+    tile_box = np.ones((5, len(bands), len(cols) - 1))  # pixel centres: the tile's - 0.5 px
+    tile_box[0], tile_box[1] = cols[:-1] - 0.5, cols[1:] - 0.5
+    tile_box[2], tile_box[3] = bands_a[:, 1:2] - 0.5, bands_a[:, 2:3] - 0.5
+    sc = _SpecConst(K, depth, mask, r_g, r_a, r_mip, (h0, h1), (1.0 - a, a), bands_a, cols,
+                    tile_box.reshape(5, -1))
     return _remember(_SPEC_CACHE, (spec, far_m), sc)
 
 
@@ -251,7 +263,7 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
     k = fs.verts.shape[1]
     idx = np.flatnonzero(gvis[fs.group])
     idx = idx[fs.normal[idx] @ cam_w > fs.offset[idx]]
-    vt = fs.verts[idx].transpose(1, 0, 2)  # (k, n, 3)
+    vt = fs.verts.take(idx, 0).transpose(1, 0, 2)  # (k, n, 3)
     c = np.empty((3, k, len(idx)))  # camera frame x, y, z
     for j in range(3):
         np.matmul(vt, R[j], out=c[j])
@@ -313,6 +325,64 @@ OCCLUDER_MIN_PX = 64.0  # px^2: smaller faces hide too little to be worth testin
 OCCLUSION_MARGIN_PX = 2.0  # a hidden face stays this far inside its occluder (AA edges)
 
 
+def _image_boxes(pr: ProjectedFaces, W: int, H: int) -> np.ndarray:
+    """(5, n): rows u min, u max, v min, v max of the faces' bounding boxes inside the W x H px
+    image grown by 2 px, and 1 (the row that `Occluders` use for their offsets)."""
+    box = np.ones((5, len(pr.face)))
+    np.clip(pr.box, -2.0, [[W + 2.0], [W + 2.0], [H + 2.0], [H + 2.0]], out=box[:4])
+    return box
+
+
+@dataclass(frozen=True)
+class Occluders:
+    """The m largest faces of a `ProjectedFaces` as convex px polygons that may cover pixel
+    boxes: face (m,) indices into it; lin (P, 5, m): each edge's inward unit normal and
+    offset, arranged so that a box row (u min, u max, v min, v max, 1) @ lin[p] is the signed
+    distance px of the box corner deepest outside edge p (padding edges: +1e9)."""
+
+    face: np.ndarray
+    lin: np.ndarray
+
+    @staticmethod
+    def of(pr: ProjectedFaces, box: np.ndarray, count: int = OCCLUDERS) -> Occluders:
+        """The `count` faces with the largest projected areas inside the image (at least
+        OCCLUDER_MIN_PX) of pr, whose image boxes are `box` (5, n) (`_image_boxes`)."""
+        rank = np.minimum(pr.area, (box[1] - box[0]) * (box[3] - box[2]))
+        occ = np.argsort(-rank, kind="stable")[:count]
+        occ = occ[rank[occ] >= OCCLUDER_MIN_PX]
+        o = pr.pts[occ].transpose(1, 2, 0) * (1.0 / (1 << SHIFT))  # (P, 2, m) px, vertex-major
+        d = np.concatenate([o[1:], o[:1]]) - o
+        ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
+        orient = np.sign((ox * dy - oy * dx).sum(0))
+        ln = np.hypot(dx, dy)
+        edge = ln > 1e-6
+        ln[~edge] = 1.0
+        na, nb = -dy * orient / ln, dx * orient / ln  # (P, m) inward unit edge normals
+        lin = np.zeros((len(na), 5, len(occ)))
+        np.copyto(lin[:, 0], na, where=na > 0)
+        np.copyto(lin[:, 1], na, where=na < 0)
+        np.copyto(lin[:, 2], nb, where=nb > 0)
+        np.copyto(lin[:, 3], nb, where=nb < 0)
+        lin[:, 4] = np.where(edge, -(na * ox + nb * oy), 1e9)
+        return Occluders(occ, lin)
+
+    def inside(self, box: np.ndarray) -> np.ndarray:
+        """(b, m) bool: pixel boxes (5, b) lying at least OCCLUSION_MARGIN_PX inside each
+        occluder."""
+        return (box.T @ self.lin).min(0) >= OCCLUSION_MARGIN_PX
+
+
+def _hidden(pr: ProjectedFaces, order: np.ndarray, box: np.ndarray,
+            occ: Occluders) -> np.ndarray:
+    """(n,) bool: faces (image boxes `box` (5, n)) inside an occluder painted after them."""
+    n = len(pr.face)
+    if len(occ.face) == 0:
+        return np.zeros(n, bool)
+    pos = np.empty(n, np.int64)
+    pos[order] = np.arange(n)
+    return (occ.inside(box) & (pos[:, None] < pos[occ.face][None, :])).any(1)
+
+
 def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
                  occluders: int = OCCLUDERS) -> np.ndarray:
     """(n,) bool: faces that painting would overwrite completely, so drawing them can be skipped.
@@ -321,34 +391,8 @@ def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
     is hidden when the part of its bounding box inside the image (grown by 2 px) lies at
     least OCCLUSION_MARGIN_PX inside one of the `occluders` largest faces painted after it.
     Exact for every output (colour, depth and semantics are painted in the same order)."""
-    n = len(pr.face)
-    box = np.ones((5, n))  # rows u min, u max, v min, v max inside the image (+ 2 px), 1
-    np.clip(pr.box, -2.0, [[W + 2.0], [W + 2.0], [H + 2.0], [H + 2.0]], out=box[:4])
-    rank = np.minimum(pr.area, (box[1] - box[0]) * (box[3] - box[2]))
-    occ = np.argsort(-rank, kind="stable")[:occluders]
-    occ = occ[rank[occ] >= OCCLUDER_MIN_PX]
-    if len(occ) == 0:
-        return np.zeros(n, bool)
-    o = pr.pts[occ].transpose(1, 2, 0) * (1.0 / (1 << SHIFT))  # (P, 2, m) px, vertex-major
-    d = np.concatenate([o[1:], o[:1]]) - o
-    ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
-    orient = np.sign((ox * dy - oy * dx).sum(0))
-    ln = np.hypot(dx, dy)
-    edge = ln > 1e-6
-    ln[~edge] = 1.0
-    na, nb = -dy * orient / ln, dx * orient / ln  # (P, m) inward unit edge normals
-    # each edge's half-plane na u + nb v + off >= 0 evaluated at the box corner deepest
-    # outside it: `lin` picks u min / u max / v min / v max / 1 from a box's (5,) row
-    lin = np.zeros((len(na), 5, len(occ)))
-    np.copyto(lin[:, 0], na, where=na > 0)
-    np.copyto(lin[:, 1], na, where=na < 0)
-    np.copyto(lin[:, 2], nb, where=nb > 0)
-    np.copyto(lin[:, 3], nb, where=nb < 0)
-    lin[:, 4] = np.where(edge, -(na * ox + nb * oy), 1e9)  # padding edges always hold
-    inner = (box.T @ lin).min(0)  # (n, m)
-    pos = np.empty(n, np.int64)
-    pos[order] = np.arange(n)
-    return ((inner >= OCCLUSION_MARGIN_PX) & (pos[:, None] < pos[occ][None, :])).any(1)
+    box = _image_boxes(pr, W, H)
+    return _hidden(pr, order, box, Occluders.of(pr, box, occluders))
 
 
 BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
@@ -411,6 +455,60 @@ def painted_faces(scene: Scene, spec: CameraSpec, w2c: np.ndarray, far_m: float,
     return pr, np.lexsort((fs.rank[pr.face], -gkey[fg]))
 
 
+# Beyond the texture the ground is terrain: its margin is terrain, replicated. (OpenCV 5.1's
+# BORDER_CONSTANT path sets the first or last column of some sub-image warps to the border
+# value inside the texture; BORDER_REPLICATE does not, and is a little faster.)
+_WARP_LINEAR = {"flags": cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                "borderMode": cv2.BORDER_REPLICATE}
+_WARP_NEAREST = {"flags": cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                 "borderMode": cv2.BORDER_REPLICATE}
+
+
+def _shifted(M: np.ndarray, x0: int, y0: int) -> np.ndarray:
+    """M (3, 3) @ the translation by (x0, y0): a homography from a sub-image at (x0, y0)."""
+    out = M.copy()
+    out[:, 2] += x0 * M[:, 0] + y0 * M[:, 1]
+    return out
+
+
+def _warp_ground(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, covered: np.ndarray,
+                 rgb: np.ndarray, sem: np.ndarray | None) -> list[list[int]]:
+    """Map the ground texture into the ground rows of rgb (H, W, 3) (and its classes into sem
+    (H, W) when given) through g_img (3, 3) (image px -> world ground m), except on the
+    ground tiles `covered` (b c,) bool (`_SpecConst.tile_box`) that faces will paint over:
+    each band of tile rows is warped as runs of free tiles, and runs repeating the band above
+    extend its blocks downwards. Returns the blocks warped: [level, first row, end row, first
+    column, end column] each."""
+    nb, nc = len(sc.bands), len(sc.col_edges) - 1
+    free = np.zeros((nb, nc + 2), np.int8)
+    free[:, 1:-1] = ~covered.reshape(nb, nc)
+    band, col = np.nonzero(np.diff(free, axis=1))  # per band: run start, end, start, ...
+    runs: dict[int, list[tuple[int, int]]] = {}
+    edges = sc.col_edges[col].tolist()
+    for b, x0, x1 in zip(band[::2].tolist(), edges[::2], edges[1::2], strict=True):
+        runs.setdefault(b, []).append((x0, x1))
+    blocks: list[list[int]] = []  # level, first row, end row, first column, end column
+    prev: tuple[int, list[tuple[int, int]]] | None = None
+    for b, (level, r0, r1) in enumerate(sc.bands.tolist()):
+        cur = (level, runs.get(b, []))
+        if cur == prev:
+            for blk in blocks[len(blocks) - len(cur[1]):]:
+                blk[2] = r1
+        else:
+            blocks += [[level, r0, r1, x0, x1] for x0, x1 in cur[1]]
+        prev = cur
+    s = tex.px_per_m
+    to_tex = [np.array([[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]])
+              @ g_img for sl in (s, s / 4.0)]
+    for level, r0, r1, x0, x1 in blocks:
+        cv2.warpPerspective(tex.rgb[level], _shifted(to_tex[level], x0, r0), (x1 - x0, r1 - r0),
+                            dst=rgb[r0:r1, x0:x1], **_WARP_LINEAR)
+        if sem is not None:
+            cv2.warpPerspective(tex.semantic, _shifted(to_tex[0], x0, r0), (x1 - x0, r1 - r0),
+                                dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
+    return blocks
+
+
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
                   rng: np.random.Generator | None = None, depth: bool = True,
                   semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
@@ -434,33 +532,25 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     want_depth = depth or fog
     sheen = look.road_specular > 0
 
+    # ---- faces (first: the ground skips the tiles that the largest faces will cover)
+    fs = scene.faces
+    pr, order = painted_faces(scene, spec, w2c, far_m, min_area_px,
+                              math.inf if look.night else detail_m)
+    box = _image_boxes(pr, W, H)
+    occ = Occluders.of(pr, box)
+    order = order[~_hidden(pr, order, box, occ)[order]]
+
     # ---- sky and ground
     sky = _sky(spec, look, sc.row_ground)
     rgb = np.empty((H, W, 3), np.uint8)
     rgb[: sc.row_ground] = sky[: sc.row_ground]
-    tex = scene.static.texture
-    s = tex.px_per_m
-    g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
-    border = tuple(int(c) for c in tex.rgb[1][0, 0])
     sem = None
     if semantic or sheen:  # the wet-road sheen needs the ground's classes
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
-    for level, r0, r1 in ((1, sc.row_ground, sc.row_mip), (0, sc.row_mip, H)):
-        if r1 <= r0:
-            continue
-        sl = s / (4.0 if level else 1.0)
-        to_tex = np.array([[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]])
-        shift = np.array([[1.0, 0, 0], [0, 1.0, r0], [0, 0, 1]])
-        M = to_tex @ g_img @ shift
-        cv2.warpPerspective(tex.rgb[level], M, (W, r1 - r0), dst=rgb[r0:r1],
-                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=border)
-        if sem is not None:
-            m0 = np.array([[s, 0, -tex.origin[0] * s], [0, s, -tex.origin[1] * s], [0, 0, 1]])
-            cv2.warpPerspective(tex.semantic, m0 @ g_img @ shift, (W, r1 - r0), dst=sem[r0:r1],
-                                flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                borderMode=cv2.BORDER_CONSTANT, borderValue=SemanticClass.TERRAIN)
+    g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
+    blocks = _warp_ground(scene.static.texture, sc, g_img, occ.inside(sc.tile_box).any(1), rgb,
+                          sem)
     g = rgb[sc.row_ground:]
     gain = look.ambient * (1.0 - look.road_darkening)
     if look.night:  # the ego's headlight beams on the ground
@@ -468,8 +558,9 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         lit *= gain + (1.0 - gain) * 0.85 * _beam(spec, sc)
         np.minimum(lit, 255.0, out=lit)
         g[:] = lit.astype(np.uint8)
-    elif gain != 1.0:
-        cv2.convertScaleAbs(g, dst=g, alpha=gain)
+    elif gain != 1.0:  # on the ground blocks only: faces cover the others
+        for _, r0, r1, x0, x1 in blocks:
+            cv2.convertScaleAbs(rgb[r0:r1, x0:x1], dst=rgb[r0:r1, x0:x1], alpha=gain)
     if sheen:  # the wet road mirrors the horizon sky, more at grazing angles
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
         a *= np.isin(sem[sc.row_ground:], ROAD_CLASSES)[..., None]
@@ -487,12 +578,8 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
             sem[r0:r1][skyp] = SemanticClass.SKY
     dep = sc.ground_depth.copy() if want_depth else None
 
-    # ---- faces
-    fs = scene.faces
-    pr, order = painted_faces(scene, spec, w2c, far_m, min_area_px,
-                              math.inf if look.night else detail_m)
+    # ---- painting
     if len(order):
-        order = order[~hidden_faces(pr, order, W, H)[order]]
         polys = [pr.pts[i, :n] for i, n in zip(order.tolist(), pr.nv[order].tolist(), strict=True)]
         face = pr.face[order]
         cols = fs.rgb[face]
