@@ -1,19 +1,22 @@
 """The camera rasteriser: a pure function of a `Scene` and a `CameraSpec`.
 
 Per camera:
-1. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
-   is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
-   distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient) above
-   the horizon; the ground's depth and the sky mask depend on the spec only and are cached;
-2. faces (boxes' quads, lamp and sign octagons): one vectorised pass transforms every face of
+1. faces (boxes' quads, lamp and sign octagons): one vectorised pass transforms every face of
    the scene into the camera frame, drops back faces and faces outside the frustum or beyond
    `far_m`, clips the few that cross the near plane (z = NEAR_M, Sutherland-Hodgman) or leave a
-   wide guard band, projects them, skips those that the largest faces painted after them
-   cover completely (`hidden_faces`: most of a street's facades and what stands behind them)
-   and fills the rest far to near (painter's order by each object's footprint distance, then
-   by part rank) with `cv2.fillConvexPoly`;
-3. depth (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids
-   come from the same pass;
+   wide guard band, projects them, and orders them far to near (painter's order by each
+   object's footprint distance, then by part rank); the largest ones (`Occluders`) then mark
+   what painting will cover completely: the faces painted before them that they hide
+   (`hidden_faces`: most of a street's facades and what stands behind them) and the ground
+   tiles (GROUND_TILE_PX blocks) under them;
+2. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
+   is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
+   distant rows), exact per pixel, with no near-plane problem, on the ground tiles left free
+   (runs of free tiles, one warp each); sky (a vertical gradient) above the horizon; the
+   ground's depth and the sky mask depend on the spec only and are cached;
+3. the faces not hidden are filled in painter's order with `cv2.fillConvexPoly`; depth
+   (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids come
+   from the same pass;
 4. the weather (`sim.sensors.weather.Look`): the light is applied while drawing (ambient on
    every non-emissive colour, the sky gradient, wet-road darkening and horizon reflection, the
    ego's headlight beams at night, lamps always at full brightness), then `apply_look` runs
