@@ -7,13 +7,13 @@ Per camera:
    wide guard band, projects them, and orders them far to near (painter's order by each
    object's footprint distance, then by part rank); the largest ones (`Occluders`) then mark
    what painting will cover completely: the faces painted before them that they hide
-   (`hidden_faces`: most of a street's facades and what stands behind them) and the ground
-   tiles (GROUND_TILE_PX blocks) under them;
+   (`hidden_faces`: most of a street's facades and what stands behind them) and the sky and
+   ground tiles (TILE_PX blocks) under them;
 2. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
    is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
-   distant rows), exact per pixel, with no near-plane problem, on the ground tiles left free
-   (runs of free tiles, one warp each); sky (a vertical gradient) above the horizon; the
-   ground's depth and the sky mask depend on the spec only and are cached;
+   distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient)
+   above the horizon; both on the tiles left free only (runs of free tiles, one warp or copy
+   each); the ground's depth and the sky mask depend on the spec only and are cached;
 3. the faces not hidden are filled in painter's order with `cv2.fillConvexPoly`; depth
    (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids come
    from the same pass;
@@ -42,7 +42,8 @@ NEAR_M = 0.1
 SKY_DEPTH_M = 1000.0  # CARLA's depth camera far value
 MIP_DEPTH_M = 25.0  # ground rows farther than this sample the 1/4 resolution texture
 SHIFT = 4  # fixed-point bits for OpenCV drawing
-GROUND_TILE_PX = (32, 32)  # rows, columns: ground blocks skipped when a face will cover them
+TILE_PX = (32, 32)  # rows, columns: sky / ground blocks skipped when a face will cover them
+SKY_LEVEL = -1  # the `level` of bands of sky rows (ground bands: their texture level)
 GUARD = 8000.0  # px: projected vertices beyond this band around the image get clipped in 2D
 
 
@@ -68,9 +69,10 @@ class _SpecConst:
     row_mip: int  # rows [row_ground, row_mip) use the low-res texture
     haze_rows: tuple[int, int]
     haze_weights: tuple[np.ndarray, np.ndarray]  # (rows, W) float32 1 - a, a: blend to horizon
-    bands: np.ndarray  # (b, 3) int64 ground row bands: texture level, first row, end row
-    col_edges: np.ndarray  # (c + 1,) int64 ground tile column edges px (0 .. W)
-    tile_box: np.ndarray  # (5, b c) ground tiles' pixel boxes (u min, u max, v min, v max, 1)
+    bands: np.ndarray  # (b, 3) int64 row bands of tiles: level (SKY_LEVEL, texture level),
+    # first row, end row
+    col_edges: np.ndarray  # (c + 1,) int64 tile column edges px (0 .. W)
+    tile_box: np.ndarray  # (5, b c) tiles' pixel boxes (u min, u max, v min, v max, 1)
 
 
 CACHE_SIZE = 64  # entries per cache of per-spec / per-look constants
@@ -111,10 +113,11 @@ def _spec_const(spec: CameraSpec, far_m: float) -> _SpecConst:
     h0, h1 = (int(far_rows[0]), int(far_rows[-1]) + 1) if len(far_rows) else (r_g, r_g)
     a = np.clip((depth[h0:h1] - haze0) / (far_m - haze0), 0.0, 1.0) * mask[h0:h1]
     a = (0.85 * a).astype(np.float32)
-    bands = [(level, r, min(r + GROUND_TILE_PX[0], r1)) for level, r0, r1 in
-             ((1, r_g, r_mip), (0, r_mip, H)) for r in range(r0, r1, GROUND_TILE_PX[0])]
+    bands = [(level, r, min(r + TILE_PX[0], r1))
+             for level, r0, r1 in ((SKY_LEVEL, 0, r_g), (1, r_g, r_mip), (0, r_mip, H))
+             for r in range(r0, r1, TILE_PX[0])]
     bands_a = np.array(bands, np.int64).reshape(-1, 3)
-    cols = np.append(np.arange(0, W, GROUND_TILE_PX[1]), W)
+    cols = np.append(np.arange(0, W, TILE_PX[1]), W)
     tile_box = np.ones((5, len(bands), len(cols) - 1))  # pixel centres: the tile's - 0.5 px
     tile_box[0], tile_box[1] = cols[:-1] - 0.5, cols[1:] - 0.5
     tile_box[2], tile_box[3] = bands_a[:, 1:2] - 0.5, bands_a[:, 2:3] - 0.5
@@ -467,21 +470,22 @@ _WARP_NEAREST = {"flags": cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                  "borderMode": cv2.BORDER_REPLICATE}
 
 
-def _shifted(M: np.ndarray, x0: int, y0: int) -> np.ndarray:
-    """M (3, 3) @ the translation by (x0, y0): a homography from a sub-image at (x0, y0)."""
+def _shifted(M: np.ndarray, x0: np.ndarray, y0: np.ndarray) -> np.ndarray:
+    """M (b, 3, 3) @ the translations by (x0, y0) (b,) px each: homographies from sub-images
+    whose first pixel is (x0, y0)."""
     out = M.copy()
-    out[:, 2] += x0 * M[:, 0] + y0 * M[:, 1]
+    out[:, :, 2] += x0[:, None] * M[:, :, 0] + y0[:, None] * M[:, :, 1]
     return out
 
 
-def _warp_ground(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, covered: np.ndarray,
-                 rgb: np.ndarray, sem: np.ndarray | None) -> list[list[int]]:
-    """Map the ground texture into the ground rows of rgb (H, W, 3) (and its classes into sem
-    (H, W) when given) through g_img (3, 3) (image px -> world ground m), except on the
-    ground tiles `covered` (b c,) bool (`_SpecConst.tile_box`) that faces will paint over:
-    each band of tile rows is warped as runs of free tiles, and runs repeating the band above
-    extend its blocks downwards. Returns the blocks warped: [level, first row, end row, first
-    column, end column] each."""
+def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
+                covered: np.ndarray, rgb: np.ndarray, sem: np.ndarray | None) -> list[list[int]]:
+    """Paint the sky image `sky` (H, W, 3) into the sky rows of rgb (H, W, 3) and map the
+    ground texture into its ground rows (and its classes into sem (H, W) when given) through
+    g_img (3, 3) (image px -> world ground m), except on the tiles `covered` (b c,) bool
+    (`_SpecConst.tile_box`) that faces will paint over: each band of tile rows is done as runs
+    of free tiles, and runs repeating the band above extend its blocks downwards. Returns the
+    blocks done: [level, first row, end row, first column, end column] each."""
     nb, nc = len(sc.bands), len(sc.col_edges) - 1
     free = np.zeros((nb, nc + 2), np.int8)
     free[:, 1:-1] = ~covered.reshape(nb, nc)
@@ -501,13 +505,20 @@ def _warp_ground(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, covered:
             blocks += [[level, r0, r1, x0, x1] for x0, x1 in cur[1]]
         prev = cur
     s = tex.px_per_m
-    to_tex = [np.array([[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]])
-              @ g_img for sl in (s, s / 4.0)]
-    for level, r0, r1, x0, x1 in blocks:
-        cv2.warpPerspective(tex.rgb[level], _shifted(to_tex[level], x0, r0), (x1 - x0, r1 - r0),
-                            dst=rgb[r0:r1, x0:x1], **_WARP_LINEAR)
+    to_tex = np.array([[[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]]
+                       for sl in (s, s / 4.0)]) @ g_img  # (2, 3, 3): levels 0 and 1
+    at = np.array(blocks, np.int64).reshape(-1, 5)
+    m_rgb = _shifted(to_tex[np.maximum(at[:, 0], 0)], at[:, 3], at[:, 1])  # (sky: unused)
+    if sem is not None:
+        m_sem = _shifted(to_tex[np.zeros(len(at), np.int64)], at[:, 3], at[:, 1])
+    for i, (level, r0, r1, x0, x1) in enumerate(blocks):
+        if level == SKY_LEVEL:
+            rgb[r0:r1, x0:x1] = sky[r0:r1, x0:x1]
+            continue
+        cv2.warpPerspective(tex.rgb[level], m_rgb[i], (x1 - x0, r1 - r0), dst=rgb[r0:r1, x0:x1],
+                            **_WARP_LINEAR)
         if sem is not None:
-            cv2.warpPerspective(tex.semantic, _shifted(to_tex[0], x0, r0), (x1 - x0, r1 - r0),
+            cv2.warpPerspective(tex.semantic, m_sem[i], (x1 - x0, r1 - r0),
                                 dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
     return blocks
 
@@ -546,14 +557,13 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     # ---- sky and ground
     sky = _sky(spec, look, sc.row_ground)
     rgb = np.empty((H, W, 3), np.uint8)
-    rgb[: sc.row_ground] = sky[: sc.row_ground]
     sem = None
     if semantic or sheen:  # the wet-road sheen needs the ground's classes
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
     g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
-    blocks = _warp_ground(scene.static.texture, sc, g_img, occ.inside(sc.tile_box).any(1), rgb,
-                          sem)
+    blocks = _background(scene.static.texture, sc, g_img, sky, occ.inside(sc.tile_box).any(1),
+                         rgb, sem)
     g = rgb[sc.row_ground:]
     gain = look.ambient * (1.0 - look.road_darkening)
     if look.night:  # the ego's headlight beams on the ground
@@ -561,8 +571,8 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         lit *= gain + (1.0 - gain) * 0.85 * _beam(spec, sc)
         np.minimum(lit, 255.0, out=lit)
         g[:] = lit.astype(np.uint8)
-    elif gain != 1.0:  # on the ground blocks only: faces cover the others
-        for _, r0, r1, x0, x1 in blocks:
+    elif gain != 1.0:  # on the ground blocks only: faces cover the other tiles
+        for _, r0, r1, x0, x1 in (b for b in blocks if b[0] != SKY_LEVEL):
             cv2.convertScaleAbs(rgb[r0:r1, x0:x1], dst=rgb[r0:r1, x0:x1], alpha=gain)
     if sheen:  # the wet road mirrors the horizon sky, more at grazing angles
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)

@@ -309,25 +309,25 @@ def test_hidden_faces_leave_no_visible_pixel(world) -> None:
     assert skipped > 0
 
 
-def test_ground_tiles_under_the_largest_faces_are_skipped_exactly(world, monkeypatch) -> None:
-    """The ground tiles that an occluder covers are not warped, and painting covers them: the
-    images equal those of a render that warps every tile (semantics up to nearest-texel ties
-    at block edges), and some tiles were skipped."""
+def test_tiles_under_the_largest_faces_are_skipped_exactly(world, monkeypatch) -> None:
+    """The sky and ground tiles that an occluder covers are left blank, and painting covers
+    them: the images equal those of a render that paints every tile (semantics up to
+    nearest-texel ties at block edges), and some tiles were skipped."""
     scene = _scene(world, [(8.0, 0.0, 1.0, 30.0, 6.0, 71), (5.0, -4.0, 4.5, 2.0, 1.5, 72)])
-    warp = raster._warp_ground
+    background = raster._background
     skipped: list[int] = []
 
-    def counted(tex, sc, g_img, covered, rgb, sem):
+    def counted(tex, sc, g_img, sky, covered, rgb, sem):
         skipped.append(int(covered.sum()))
-        return warp(tex, sc, g_img, covered, rgb, sem)
+        return background(tex, sc, g_img, sky, covered, rgb, sem)
 
-    def every_tile(tex, sc, g_img, covered, rgb, sem):
-        return warp(tex, sc, g_img, np.zeros_like(covered), rgb, sem)
+    def every_tile(tex, sc, g_img, sky, covered, rgb, sem):
+        return background(tex, sc, g_img, sky, np.zeros_like(covered), rgb, sem)
 
     for spec in rig(352, 192):
-        monkeypatch.setattr(raster, "_warp_ground", counted)
+        monkeypatch.setattr(raster, "_background", counted)
         a = render_camera(scene, spec)
-        monkeypatch.setattr(raster, "_warp_ground", every_tile)
+        monkeypatch.setattr(raster, "_background", every_tile)
         b = render_camera(scene, spec)
         assert np.array_equal(a.depth, b.depth)
         d = np.abs(a.rgb.astype(int) - b.rgb)
