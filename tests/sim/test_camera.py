@@ -22,7 +22,7 @@ from sim.sensors.raster import (
     render_rig,
     world_to_camera,
 )
-from sim.sensors.scene import Scene
+from sim.sensors.scene import GROUND_RGB, Scene
 from sim.sensors.semantic import SemanticClass, colorize
 from sim.sensors.weather import DEFAULT_LOOK, look, weather_from_name
 from sim.types import ActorKind, Controller, LightState
@@ -334,3 +334,14 @@ def test_tiles_under_the_largest_faces_are_skipped_exactly(world, monkeypatch) -
         assert d.max() <= 1 and (d > 0).mean() < 1e-3
         assert (a.semantic != b.semantic).mean() < 1e-3
     assert max(skipped) > 0
+
+
+def test_ground_texture_border_is_terrain(world) -> None:
+    """The cameras warp the ground with BORDER_REPLICATE, which is right while every level's
+    outermost texels are terrain (the texture's margin)."""
+    tex = Scene.build(world.map, world.ego.xy, world.ego.heading, world.ego_table(),
+                      world.signals.state(world.t)).static.texture
+    for img, v in [(lvl, np.array(GROUND_RGB["terrain"])) for lvl in tex.rgb] + [
+            (tex.semantic, np.array(SemanticClass.TERRAIN))]:
+        border = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
+        assert (border == v).all()
