@@ -15,12 +15,28 @@ and carries the next `K` lanes it will drive (`path`). Per step, for all actors 
 - near the start of a connector an occupant also stands on its sibling connectors (those
   leaving the same entry lane), so followers keep their distance until the paths diverge;
 - free obstacles (pedestrians on the road, the ego off its lane or in a junction) stop an actor
-  when they are in the box ahead of it, or right beside it while it stands;
+  when they are in the box ahead of it, or right beside it (within `SWING_M` of its body)
+  while it stands;
 - speed: the Intelligent Driver Model towards the leader or the hold point, with desired speed
   capped by the speed limit, the lane's curvature and, ahead of time, the next lane's limit;
 - lane changes on multi-lane roads when a slower leader blocks and the target gaps are safe,
   and forced ones off merge lanes that end; the actor slides across at `lat_speed_mps`.
 Python loops run only over the few actors that cross into a new lane or ask for a junction.
+
+Two rules copy the leaderboard's Background Activity (BA, scenario_runner's
+background_manager.py), whose vehicles the min-speed criterion compares the ego with:
+- BA caps the desired speed of each of its vehicles at 90 km/h (`_set_actors_speed`); spawned
+  vehicles here draw theirs as a share of their lane's limit and take the same cap
+  (`max_speed_mps`), so on roads above 90 km/h they drive slower than the limit.
+- BA spawns its first vehicles standing (the leaderboard starts the ego standing too); a
+  caller may cap the start speed of spawned vehicles (`spawn(max_start_mps=...)`, which
+  `World.reset` sets to the ego's start speed).
+Where ours differs (not modelled): BA keeps its vehicles along the ego's route only (2 ahead
+and 2 behind per lane of the ego's road, opposite-lane and junction-entry sources), holds the
+ones ahead near the ego (their desired speed falls to zero between 30 and 45 m + 1.7 s x ego
+speed ahead), drives every vehicle at a share of the ego's speed limit and spawns source
+vehicles standing; ours keeps a pool spread within a radius of the ego, each vehicle at a share
+of its own lane's limit.
 """
 
 from __future__ import annotations
@@ -43,6 +59,7 @@ TRUCK_MIN_LIMIT_MPS = 60 / 3.6
 PATIENCE_RANK = 10  # added to the rank of a vehicle that ran out of patience
 FULL_STOP_MPS = 0.1  # a stop at a stop sign counts below this speed (the leaderboard's)
 FAR = 1e4
+SWING_M = 1.0  # a standing vehicle waits for free obstacles this close to its body (m)
 CAR_HALF_M = CAR_FOOTPRINT_M[0] / 2  # longer vehicles use the truck conflict matrix
 
 
@@ -65,6 +82,7 @@ class TrafficConfig:
     lat_speed_mps: float = 1.0  # lateral speed while changing lanes
     lane_change_every_s: float = 4.0
     truck_share: float = 0.08
+    max_speed_mps: float = 90 / 3.6  # the Background Activity's cap (module docstring)
 
 
 class Traffic:
@@ -215,11 +233,13 @@ class Traffic:
 
     # ---- spawning ---------------------------------------------------------------------------
     def spawn(self, n: int, center: np.ndarray | None = None, radius_m: float = np.inf,
-              min_dist_m: float = 0.0, occupants: tuple[np.ndarray, np.ndarray] | None = None
-              ) -> np.ndarray:
+              min_dist_m: float = 0.0, occupants: tuple[np.ndarray, np.ndarray] | None = None,
+              max_start_mps: float = np.inf) -> np.ndarray:
         """Spawn up to `n` actors on free lane spots between `min_dist_m` and `radius_m` from
         `center` (anywhere when None). `occupants` (xy (M, 2), lane-free) are other actors to
-        keep clear of. Returns the new ids."""
+        keep clear of. Desired speeds: `speed_factor` times the lane's limit, at most
+        `max_speed_mps` (cyclists: `bike_speed_mps`); they start at 70 % of it (at most the
+        lane's curve speed), but not above `max_start_mps` (m/s). Returns the new ids."""
         if n <= 0 or len(self.spawn_lane) == 0:
             return np.zeros(0, np.int64)
         cand = np.arange(len(self.spawn_lane))
@@ -255,11 +275,12 @@ class Traffic:
         height = np.where(bike_lane, 1.7, np.where(truck, 3.4, self.rng.uniform(1.4, 1.7, m)))
         f = self.rng.uniform(*self.cfg.speed_factor, m)
         v_des = np.where(bike_lane, self.rng.uniform(*self.cfg.bike_speed_mps, m),
-                         f * self.lt.speed_limit[lane])
+                         np.minimum(f * self.lt.speed_limit[lane], self.cfg.max_speed_mps))
+        v = np.minimum(0.7 * np.minimum(v_des, self.lane_vmax[lane]), max_start_mps)
         ids = self.ids.take(m)
         cols = dict(id=ids, kind=kind.astype(np.int64), role=np.where(truck, 3, 0),
-                    lane=lane, s=self.spawn_s[idx], d=np.zeros(m), v=0.7 * np.minimum(
-                        v_des, self.lane_vmax[lane]), acc=np.zeros(m), v_des=v_des,
+                    lane=lane, s=self.spawn_s[idx], d=np.zeros(m), v=v, acc=np.zeros(m),
+                    v_des=v_des,
                     length=length, width=width, height=height,
                     path=np.full((m, K), self.pad, np.int64),
                     granted=np.zeros(m, bool), stopped=np.zeros(m, bool),
@@ -458,8 +479,11 @@ class Traffic:
             hit = (rel.real > 0) & (rel.real < reach) & (
                 np.abs(rel.imag) < self.half_w_margin[:, None] + ext["r_free"][None])
             # a standing vehicle does not move off while anyone is right beside it: on a tight
-            # turn its body would swing into them
-            hit |= (v < 1.0)[:, None] & (np.abs(rel) < (half + 1.0)[:, None] + ext["r_free"][None])
+            # turn its body would swing into them; someone standing further than `SWING_M`
+            # off its side (a pedestrian who crossed and stays on the kerb) does not hold it
+            r = ext["r_free"][None]
+            hit |= (v < 1.0)[:, None] & (np.abs(rel.real) < (half + SWING_M)[:, None] + r) & (
+                np.abs(rel.imag) < (self.half_w_margin + SWING_M)[:, None] + r)
             if hit.any():
                 gf = np.where(hit, rel.real - ext["r_free"][None], FAR).min(axis=1) - half
                 closer = gf < gap

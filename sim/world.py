@@ -77,7 +77,9 @@ class World:
         self.light_state = self.signals.state(self.t)
         c = self.config
         ego_box = (self.ego.xy[None], np.zeros(1))
-        self.traffic.spawn(c.vehicles_count, self.ego.xy, c.traffic_radius_m, 12.0, ego_box)
+        # the Background Activity's first vehicles stand beside an ego that stands
+        self.traffic.spawn(c.vehicles_count, self.ego.xy, c.traffic_radius_m, 12.0, ego_box,
+                           max_start_mps=self.ego.speed)
         self.walkers.spawn(c.pedestrians_count, self.ego.xy, c.traffic_radius_m)
         self._table: ActorTable | None = None
         self._shape_key: tuple | None = None

@@ -339,3 +339,48 @@ def test_grant_beside_a_car_but_not_a_truck_on_a_wide_turn(urban: World, length:
         w.step(0.0, 0.0, 1.0)
         assert tr.lane[row(tr, b)] == path_b[1]
     assert bool(tr.granted[row(tr, a)]) is granted
+
+
+def test_background_desired_speed_capped_at_90_kmh() -> None:
+    """As the Background Activity's, spawned vehicles desire at most 90 km/h, so on a 120 km/h
+    highway they keep below its limit (sim.traffic docstring)."""
+    w = quiet_world("highway", vehicles=30, map_params={"speed_kmh": 120.0})
+    tr, cap = w.traffic, 90 / 3.6
+    car = tr.kind == ActorKind.VEHICLE
+    assert car.sum() > 10
+    assert (w.map.lanes.speed_limit[tr.lane[car]] > cap + 5.0).any()
+    assert tr.v_des[car].max() <= cap + 1e-9
+    _run(w, 600)
+    assert tr.v.max() <= cap + 0.05
+    assert tr.v.max() > cap - 3.0  # they do get up to it
+
+
+def test_traffic_starts_no_faster_than_the_ego() -> None:
+    """Reset beside a standing ego every vehicle stands (the Background Activity spawns its
+    first vehicles standing); beside a moving ego none starts faster than it."""
+    w = quiet_world("rural", vehicles=25)
+    assert len(w.traffic) > 10
+    assert np.all(w.traffic.v == 0.0)
+    xy, heading = w.map.lanes.points[0], float(w.map.lanes.point_heading[0])
+    w.reset(0, xy, heading, 8.0)
+    v = w.traffic.v
+    assert len(v) > 10 and v.max() <= 8.0 and v.min() > 0.0
+    assert np.count_nonzero(v == 8.0) > len(v) // 2  # the cap binds: 70 % of v_des is more
+
+
+@pytest.mark.parametrize(("lateral_m", "moves"), [(3.4, True), (2.0, False)])
+def test_standing_car_waits_only_for_someone_close_beside(urban: World, lateral_m: float,
+                                                          moves: bool) -> None:
+    """A standing car does not move off while a pedestrian stands within `SWING_M` of its
+    side; one standing further off (on the kerb after a crossing) does not hold it forever."""
+    w, lt, tr = urban, urban.map.lanes, urban.traffic
+    lane = w.map.lights[0].lane_id
+    s0 = float(lt.hold_s[lane]) - 50.0
+    a = place(tr, through_path(w.map, lane), s0, 0.0)
+    r = row(tr, a)
+    h = float(tr.heading[r])
+    fwd, side = np.array([np.cos(h), np.sin(h)]), np.array([-np.sin(h), np.cos(h)])
+    spot = tr.xy[r] - 0.5 * fwd + lateral_m * side  # beside it, not ahead
+    w.script_crossing(ActorKind.PEDESTRIAN, spot, spot + side, 1.0, delay_s=1e3)
+    _run(w, 100)
+    assert (float(tr.s[row(tr, a)]) - s0 > 2.0) is moves
