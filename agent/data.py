@@ -4,8 +4,18 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
-from torch.utils.data import Dataset
+from torch.utils.data import DataLoader, Dataset
+
+
+def _reader() -> ModuleType:
+    try:
+        from dataset import reader
+    except ImportError as e:
+        raise SystemExit(f"the dataset reader (dataset/reader.py) is not available: {e}") from e
+    return reader
 
 
 def open_split(data: Path, split: str, n_frames: int,
@@ -13,13 +23,18 @@ def open_split(data: Path, split: str, n_frames: int,
     """The clips (batch contract of agent.model.MODEL_INPUTS and the label fields) of one split
     of the dataset folder `data`, read by `dataset.reader.ClipDataset`, decoded straight at
     `image_hw` (height, width px) when given (the model's resolution: no resize per step);
-    `preload` decodes every frame once into memory (see ClipDataset)."""
-    try:
-        from dataset.reader import ClipDataset
-    except ImportError as e:
-        raise SystemExit(f"the dataset reader (dataset/reader.py) is not available: {e}") from e
+    `preload` decodes every frame once into memory (see ClipDataset). Batch it with
+    `clip_loader`."""
     size = None if image_hw is None else (image_hw[1], image_hw[0])
-    return ClipDataset(data, split=split, frames=n_frames, size=size, preload=preload)
+    return _reader().ClipDataset(data, split=split, frames=n_frames, size=size,
+                                 preload=preload)
+
+
+def clip_loader(dataset: Dataset, **kwargs: Any) -> DataLoader:
+    """A DataLoader (`kwargs` as torch's) over `dataset` collating with ClipDataset.collate:
+    ClipDataset batches are decoded straight into their batch tensor and arrive from the
+    workers without a copy; any other dataset of item dicts is collated as by default."""
+    return DataLoader(dataset, collate_fn=_reader().ClipDataset.collate, **kwargs)
 
 
 DATASET_INFO = "dataset.json"

@@ -13,7 +13,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from agent.checkpoint import load_model, run_and_weights
-from agent.data import open_split
+from agent.data import clip_loader, open_split
 from agent.decision import DECISION_INPUTS, final_decisions, predict_class
 from agent.metrics import DECISION_NAMES, PATH_NAMES, open_loop_table
 from agent.model import model_inputs
@@ -123,12 +123,12 @@ def main(argv: list[str] | None = None) -> None:
     tables: dict[str, dict] = {}
     for ckpt in [args.ckpt, *args.compare]:
         model = load_model(ckpt, device).to(device)
-        loader = DataLoader(open_split(args.data, args.split, model.cfg.n_frames,
-                                       model.cfg.image_hw),
-                            batch_size=args.batch_size, num_workers=args.workers)
+        batches = clip_loader(open_split(args.data, args.split, model.cfg.n_frames,
+                                         model.cfg.image_hw),
+                              batch_size=args.batch_size, num_workers=args.workers)
         run, _ = run_and_weights(ckpt)
         name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"
-        tables[name] = evaluate(model, loader, device, args.prior_correction) | {
+        tables[name] = evaluate(model, batches, device, args.prior_correction) | {
             "ckpt": str(ckpt)}
         print(json.dumps(tables[name] | {"split": args.split}))
     md = markdown(tables, args.split)

@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
-from torch.utils.data import DataLoader, Dataset, DistributedSampler
+from torch.utils.data import Dataset, DistributedSampler
 
 from agent.augment import StaticVideoAugment
 from agent.checkpoint import (
@@ -36,7 +36,7 @@ from agent.checkpoint import (
     save_train_state,
 )
 from agent.config import AgentConfig, get_config
-from agent.data import open_split, write_dataset_info
+from agent.data import clip_loader, open_split, write_dataset_info
 from agent.eval_open import evaluate, macro_f1
 from agent.losses import agent_loss
 from agent.model import DriveCoTAgent, model_inputs
@@ -79,10 +79,10 @@ def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
     if init is not None:  # fine-tuning: start from another run's weights (same architecture)
         model.load_state_dict(load_model(init, device).state_dict())
     sampler = DistributedSampler(train_set, shuffle=True, seed=tcfg.seed) if world > 1 else None
-    loader = DataLoader(train_set, batch_size=tcfg.batch_size, shuffle=sampler is None,
-                        sampler=sampler, num_workers=tcfg.workers, drop_last=True,
-                        pin_memory=device.type == "cuda")
-    total = max(tcfg.epochs * len(loader), 1)
+    batches = clip_loader(train_set, batch_size=tcfg.batch_size, shuffle=sampler is None,
+                          sampler=sampler, num_workers=tcfg.workers, drop_last=True,
+                          pin_memory=device.type == "cuda")
+    total = max(tcfg.epochs * len(batches), 1)
     opt = torch.optim.AdamW(model.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.5 * (1.0 + math.cos(math.pi * min(s, total) / total)))
@@ -104,7 +104,7 @@ def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
             sampler.set_epoch(epoch)
         net.train()
         losses, t0 = [], time.perf_counter()
-        for step, batch in enumerate(loader):
+        for step, batch in enumerate(batches):
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
             with torch.autocast(device.type, torch.bfloat16, enabled=device.type == "cuda"):
                 terms = agent_loss(net(*model_inputs(batch)), batch, cfg)
@@ -114,20 +114,20 @@ def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
             opt.step()
             sched.step()
             losses.append(terms["total"].item())
-            if rank == 0 and (step % tcfg.log_every == 0 or step == len(loader) - 1):
+            if rank == 0 and (step % tcfg.log_every == 0 or step == len(batches) - 1):
                 rate = (step + 1) * tcfg.batch_size * world / (time.perf_counter() - t0)
                 row = {"epoch": epoch, "step": step, "lr": sched.get_last_lr()[0],
                        "samples_per_s": round(rate, 2)} | {
                            k: round(v.item(), 5) for k, v in terms.items()}
                 _append(metrics, row)
-                log(f"epoch {epoch + 1}/{tcfg.epochs} step {step + 1}/{len(loader)} "
+                log(f"epoch {epoch + 1}/{tcfg.epochs} step {step + 1}/{len(batches)} "
                     f"loss {row['total']:.4f} ({rate:.1f} samples/s)")
         if rank == 0:
             row = {"epoch": epoch, "train_loss": sum(losses) / max(len(losses), 1)}
             score = -row["train_loss"]
             if val_set is not None:
-                row["val"] = evaluate(model, DataLoader(val_set, batch_size=tcfg.batch_size,
-                                                        num_workers=tcfg.workers), device)
+                row["val"] = evaluate(model, clip_loader(val_set, batch_size=tcfg.batch_size,
+                                                         num_workers=tcfg.workers), device)
                 score = macro_f1(row["val"])
             _append(metrics, row)
             save_model(run, model, cfg)

@@ -62,7 +62,7 @@ def raw_rate(ds: ClipDataset, order: np.ndarray, workers: int) -> float:
 def loader_rate(ds: ClipDataset, clips: int, workers: int) -> float:
     g = torch.Generator().manual_seed(0)
     dl = DataLoader(ds, batch_size=8, shuffle=True, num_workers=workers, generator=g,
-                    persistent_workers=False, prefetch_factor=4)
+                    persistent_workers=False, prefetch_factor=4, collate_fn=ClipDataset.collate)
     it = iter(dl)
     next(it)  # workers started and warm
     t0 = time.perf_counter()

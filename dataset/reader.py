@@ -8,18 +8,30 @@ clip's frames and only the camera columns, and decoded with OpenCV (at 1/2, 1/4 
 straight from the JPEG down to the smallest such fraction not below `size`, then resized: far
 cheaper than decoding at full size).
 
-An item (the default collate stacks items with a batch dim in front):
+An item (`ds[i]`):
   "images" uint8 (V, T, 3, H, W) RGB, V cameras in `cameras` order, the current frame last;
-  "lidar" float32 (N, 4) of the current frame when `lidar=True` (lists: use a custom collate);
+  "lidar" float32 (N, 4) of the current frame when `lidar=True`;
   int64 scalars: every CoT classification field (flags as 0/1), "index", "episode_index",
   "frame_index"; float32 scalars: every CoT number (inf kept as inf), "timestamp";
   float32 "waypoints" (10, 2) and "target_point" (2,) m in the ego frame.
+
+A batch of B items: the same keys with a batch dim in front ("lidar": a list of B tensors).
+For speed pass `collate_fn=ClipDataset.collate` to the DataLoader:
+
+    DataLoader(ds, batch_size=8, shuffle=True, num_workers=2, collate_fn=ClipDataset.collate)
+
+The DataLoader then fetches a batch with `ClipDataset.__getitems__`, which decodes its clips
+straight into one (B, V, T, 3, H, W) tensor, and the collate passes that on without a copy. In
+a worker the tensor lives in a shared-memory buffer the worker reuses once the consumer has
+dropped every tensor that uses it (fresh shared memory costs more to fault in than decoding),
+so a batch stays the consumer's own. The default collate still works, with a copy per batch.
 """
 
 from __future__ import annotations
 
 import json
 from collections import OrderedDict
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -27,10 +39,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, default_collate, get_worker_info
 
 from dataset.schema import ENUMS, FLAGS, NUMBERS
 from dataset.shards import INFO, MANIFEST
+from dataset.shm_batch import ClipBatch, SharedBatch, SlotPool
 
 LABELS: tuple[str, ...] = ("index", "episode_index", "frame_index", "timestamp", *FLAGS,
                            *ENUMS, *NUMBERS, "waypoints", "target_point")
@@ -120,6 +133,7 @@ class ClipDataset(Dataset):
         self.cache_row_groups = cache_row_groups
         self._files: dict[int, pq.ParquetFile] = {}
         self._cache: OrderedDict[tuple[int, int], pa.Table] = OrderedDict()
+        self._pool = SlotPool()
         cam = self.info["cameras"][self.cameras[0]]
         self.hw = (size[1], size[0]) if size else (cam["height"], cam["width"])
         self._frames = self._decode_all() if preload else None
@@ -172,29 +186,68 @@ class ClipDataset(Dataset):
         """(T,) dataset rows of item `i`'s clip, oldest first."""
         return np.maximum(i - np.arange(self.frames - 1, -1, -1), self.first[i])
 
-    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"index {i} out of range for {len(self)} samples")
-        i = int(i) % len(self)
+    def _clip(self, i: int, out: np.ndarray) -> None:
+        """Item `i`'s images into `out` (V, T, 3, H, W) uint8."""
         rows = self.clip_rows(i)
         if self._frames is not None:
-            images = np.ascontiguousarray(self._frames[rows].swapaxes(0, 1))
+            out[:] = self._frames[rows].swapaxes(0, 1)
         else:
-            images = np.empty((len(self.cameras), len(rows), 3, *self.hw), np.uint8)
             for k, r in enumerate(rows):
-                self._decode_row(int(r), images[:, k])
+                self._decode_row(int(r), out[:, k])
+
+    def _lidar(self, i: int) -> np.ndarray:
+        """(N, 4) float32 points of row `i`."""
+        shard, group, row = self.where[i]
+        pts = self._group(int(shard), int(group)).column("lidar")[int(row)].values
+        return pts.flatten().to_numpy().reshape(-1, 4).copy()
+
+    def _indices(self, indices: Sequence[int]) -> np.ndarray:
+        idx = np.asarray(indices, np.int64).reshape(-1)
+        bad = (idx < -len(self)) | (idx >= len(self))
+        if np.any(bad):
+            raise IndexError(f"index {idx[bad][0]} out of range for {len(self)} samples")
+        return idx % len(self)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        i = int(self._indices([i])[0])
+        images = np.empty((len(self.cameras), self.frames, 3, *self.hw), np.uint8)
+        self._clip(i, images)
         item = {n: torch.tensor(a[i]) for n, a in self.labels.items()}
         item["images"] = torch.from_numpy(images)
         if self.lidar:
-            shard, group, row = self.where[i]
-            pts = self._group(int(shard), int(group)).column("lidar")[int(row)].values
-            item["lidar"] = torch.from_numpy(pts.flatten().to_numpy().reshape(-1, 4).copy())
+            item["lidar"] = torch.from_numpy(self._lidar(i))
         return item
 
-    def __getstate__(self) -> dict:  # open files and caches stay with each worker
+    def __getitems__(self, indices: Sequence[int]) -> ClipBatch:
+        """The items `indices` as one `ClipBatch` (what a DataLoader fetches per batch): the
+        clips decoded into one (B, V, T, 3, H, W) tensor, in a DataLoader worker one in a
+        reused shared-memory slot (module docstring)."""
+        idx = self._indices(indices)
+        shape = (len(idx), len(self.cameras), self.frames, 3, *self.hw)
+        slot = self._pool.take(int(np.prod(shape))) if get_worker_info() is not None else None
+        images = slot.lend(shape) if slot is not None else torch.empty(shape, dtype=torch.uint8)
+        array = images.numpy()
+        for k, i in enumerate(idx):
+            self._clip(int(i), array[k])
+        labels = {n: a[idx] for n, a in self.labels.items()}
+        lidar = [self._lidar(int(i)) for i in idx] if self.lidar else None
+        return ClipBatch(images, labels, lidar, slot)
+
+    @staticmethod
+    def collate(batch: ClipBatch | list[dict[str, torch.Tensor]]
+                ) -> dict[str, torch.Tensor | list[torch.Tensor]] | SharedBatch:
+        """The DataLoader `collate_fn` for ClipDataset: passes a `ClipBatch` on collated
+        without a copy (in a worker as the object the DataLoader pickles to the batch dict);
+        anything else (a list of items, e.g. from a wrapping Dataset) goes to torch's
+        default_collate."""
+        if isinstance(batch, ClipBatch):
+            return batch.collated
+        return default_collate(batch)
+
+    def __getstate__(self) -> dict:  # open files, caches and slots stay with each worker
         state = self.__dict__.copy()
-        state["_files"], state["_cache"] = {}, OrderedDict()
+        state["_files"], state["_cache"], state["_pool"] = {}, OrderedDict(), SlotPool()
         return state
 
 
-__all__ = ["LABELS", "ClipDataset", "decode_jpeg", "reduced_flag"]
+__all__ = ["LABELS", "ClipBatch", "ClipDataset", "decode_jpeg", "reduced_flag"]
