@@ -86,7 +86,8 @@ class ClipDataset(Dataset):
     points; cache_row_groups: row groups (camera bytes) kept per worker; preload: decode every
     frame once at construction into one (rows, V, 3, H, W) uint8 array (rows x V x 3 x H x W
     bytes of memory, shared with forked DataLoader workers) so items only gather frames: for
-    training many epochs at a small resolution."""
+    training many epochs at a small resolution. Batch with `collate_fn=ClipDataset.collate`
+    (module docstring)."""
 
     def __init__(self, root: str | Path, split: str = "train", frames: int = 3,
                  cameras: tuple[str, ...] | None = None, size: tuple[int, int] | None = None,

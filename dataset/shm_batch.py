@@ -19,7 +19,7 @@ import torch
 
 HEADER = 64  # bytes before a slot's images; byte 0 is 1 while the slot is lent out
 POOL_SLOTS = 8  # free slots a worker keeps for reuse
-POOL_WAIT_S, POOL_POLL_S = 0.05, 0.0005  # s a worker waits for a slot to come back, poll step
+POOL_WAIT_S, POOL_POLL_S = 0.25, 0.0005  # s a worker waits for a slot to come back, poll step
 
 
 class Slot:
@@ -28,7 +28,7 @@ class Slot:
     once the batch was sent (`SharedBatch`), the receiving process has released it (it
     clears header byte 0 through its own mapping)."""
 
-    def __init__(self, nbytes: int):
+    def __init__(self, nbytes: int):  # shared memory as torch's default_collate allocates it
         self.storage = torch.UntypedStorage._new_shared(HEADER + nbytes)
         self.array = torch.empty(0, dtype=torch.uint8).set_(self.storage).numpy()
         self.nbytes = nbytes
@@ -99,11 +99,12 @@ def _receive(storage: torch.UntypedStorage, shape: tuple[int, ...],
     whole = torch.empty(0, dtype=torch.uint8).set_(storage).numpy()
     images = whole[HEADER:HEADER + int(np.prod(shape))].reshape(shape)
     weakref.finalize(images, _release, whole[:1]).atexit = False
-    return batch_dict(torch.from_numpy(images), labels, lidar)
+    return _batch_dict(torch.from_numpy(images), labels, lidar)
 
 
-def batch_dict(images: torch.Tensor, labels: dict[str, np.ndarray],
+def _batch_dict(images: torch.Tensor, labels: dict[str, np.ndarray],
                 lidar: list[np.ndarray] | None) -> dict[str, torch.Tensor | list[torch.Tensor]]:
+    """The batch of ClipDataset's module docstring: labels, then images, then lidar."""
     batch: dict[str, torch.Tensor | list[torch.Tensor]] = {
         n: torch.from_numpy(a) for n, a in labels.items()}
     batch["images"] = images
@@ -144,7 +145,7 @@ class ClipBatch(Sequence):
         """The batch dict, or in a worker the `SharedBatch` that pickles to it."""
         if self.slot is not None:
             return SharedBatch(self.slot, self.images, self.labels, self.lidar)
-        return batch_dict(self.images, self.labels, self.lidar)
+        return _batch_dict(self.images, self.labels, self.lidar)
 
     @cached_property
     def _items(self) -> list[dict[str, torch.Tensor]]:
@@ -160,8 +161,8 @@ class ClipBatch(Sequence):
     def __len__(self) -> int:
         return len(self.images)
 
-    def __getitem__(self, k):  # type: ignore[override]
+    def __getitem__(self, k: int) -> dict[str, torch.Tensor]:  # type: ignore[override]
         return self._items[k]
 
 
-__all__ = ["ClipBatch", "SharedBatch", "Slot", "SlotPool", "batch_dict"]
+__all__ = ["ClipBatch", "SharedBatch", "Slot", "SlotPool"]
