@@ -117,3 +117,26 @@ def test_a_slot_comes_back_only_when_the_consumer_drops_the_batch(monkeypatch):
     assert not slot.free()
     del unsent  # dropped in the worker (e.g. copied by another collate): free again
     assert slot.free()
+
+
+class _PoolSize(ClipDataset):
+    """Reports the size of the fetching worker's slot pool as a label of each batch."""
+
+    def __getitems__(self, indices):
+        batch = super().__getitems__(indices)
+        batch.labels["pool"] = np.full(len(indices), len(self._pool.slots))
+        return batch
+
+
+def test_a_worker_reuses_the_memory_of_batches_the_consumer_dropped(tiny, monkeypatch):
+    monkeypatch.setattr(shm, "POOL_WAIT_S", 30.0)  # inherited by the forked workers
+    out, _ = tiny
+    ds = _PoolSize(out, "train", size=(32, 16))
+    dl = DataLoader(ds, batch_size=2, num_workers=1, prefetch_factor=2,
+                    collate_fn=ClipDataset.collate)
+    it, sizes = iter(dl), []
+    for _ in range(len(dl)):
+        batch = next(it)
+        sizes.append(int(batch["pool"].max()))
+        del batch
+    assert len(sizes) >= 4 and max(sizes) <= 2
