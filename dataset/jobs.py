@@ -5,10 +5,10 @@ indices are stable); `run_job` runs one: it builds the route's world with the sc
 weather (the route's weather keyframe nearest the trigger point), cuts the dense route to
 start `lead_m` before the trigger with the ego at `start_speed_share` of the lane's limit (at
 the route start, from rest, for scenarios that place the ego, e.g. ParkingExit), runs the
-expert through `scenarios.runner.run_route` with only that scenario, and records the 2 Hz
-samples of its window (dataset.record). Everything drawn comes from the job's seed, a
-function of the config's seed and the scenario id, so one job gives the same rows wherever
-and whenever it runs.
+expert through `scenarios.runner.run_route` with only that scenario (and only the criteria that
+end a route: a dataset records no infractions), and records the 2 Hz samples of its window
+(dataset.record). Everything drawn comes from the job's seed, a function of the config's seed
+and the scenario id, so one job gives the same rows wherever and whenever it runs.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from dataset.config import GenerateConfig
 from dataset.record import SampleRecorder
 from dataset.schema import CLASS_FIELDS
 from expert.driver import ExpertDriver
+from scenarios.criteria import CriteriaConfig
 from scenarios.registry import Scenario, make_scenario, route_arc
 from scenarios.route_file import RouteSpec, dense_route, scenarios_on_route
 from scenarios.runner import run_route
@@ -133,6 +134,7 @@ def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
     limit_mps = float(world.map.lanes.speed_limit[int(route.lanes[0])])
     res = run_route(config, route, ExpertDriver(), seed, [scenario],
                     max_s=cfg.trigger_timeout_s + cfg.record_s + 1.0, world=world, on_step=rec,
+                    criteria_config=CriteriaConfig(infractions=False),
                     start_speed=cfg.start_speed_share * limit_mps)
     table = rec.table(job.scenario_id, job.episode_index)
     meta = {"scenario_id": job.scenario_id, "episode_index": job.episode_index,

@@ -3,13 +3,15 @@ manifest, meta/info.json and meta/scenarios.parquet.
 
 Every file is written to "<name>.tmp" and renamed when complete (`atomic_write`), so a killed
 run leaves either the whole file or none. While generating, each finished scenario is one part
-`parts/<scenario id>.parquet` carrying its scenario row, class counts and timing in the schema
-metadata (key `drivecot.part`): the parts are the resume record. Once every job is done,
-`pack` numbers the rows (global `index` in split order train, val, test, then episode index,
-then frame index), writes `data/<split>/shard-NNNNN.parquet` (a new shard once one holds
-`shard_mb` MB; `ROW_GROUP` rows per row group so readers fetch little per clip; JPEG columns
-stored as they are, the others zstd-compressed), the manifest (rows, bytes and SHA-256 per
-shard) and removes the parts.
+`parts/<scenario id>.arrow` (an uncompressed Arrow IPC file: about ten times cheaper to write
+than Parquet, and memory-mapped by the packer, which encodes the rows once) carrying its
+scenario row, class counts and timing in the schema metadata (key `drivecot.part`): the parts
+are the resume record. Once every job is done, `pack` numbers the rows (global `index` in
+split order train, val, test, then episode index, then frame index), writes
+`data/<split>/shard-NNNNN.parquet` (a new shard once one holds `shard_mb` MB of rows as
+recorded, Arrow's in-memory size; `ROW_GROUP` rows per row group so readers fetch little per
+clip; JPEG columns stored as they are, the others zstd-compressed), the manifest (rows, bytes
+and SHA-256 per shard) and removes the parts.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from dataset.schema import SCHEMA_VERSION, cameras_of
 
 ROW_GROUP = 8
 PART_KEY = b"drivecot.part"
+PART_SUFFIX = ".arrow"
 MANIFEST = "meta/manifest.json"
 INFO = "meta/info.json"
 SCENARIOS = "meta/scenarios.parquet"
@@ -72,21 +75,25 @@ def _writer_options(schema: pa.Schema) -> dict:
 
 
 def part_path(root: Path, scenario_id: str) -> Path:
-    return root / "parts" / f"{scenario_id}.parquet"
+    return root / "parts" / f"{scenario_id}{PART_SUFFIX}"
 
 
 def write_part(root: Path, scenario_id: str, table: pa.Table, info: dict) -> Path:
     """Write one finished scenario's rows with `info` (JSON-able) in the schema metadata."""
     path = part_path(root, scenario_id)
     table = table.replace_schema_metadata({PART_KEY: json.dumps(info).encode()})
-    with atomic_write(path) as tmp:
-        pq.write_table(table, tmp, row_group_size=ROW_GROUP, **_writer_options(table.schema))
+    with atomic_write(path) as tmp, pa.ipc.new_file(tmp, table.schema) as writer:
+        writer.write_table(table)
     return path
+
+
+def _open_part(path: Path) -> pa.ipc.RecordBatchFileReader:
+    return pa.ipc.open_file(pa.memory_map(str(path)))
 
 
 def read_part_info(path: Path) -> dict:
     """The metadata a part was written with."""
-    return json.loads(pq.read_schema(path).metadata[PART_KEY])
+    return json.loads(_open_part(path).schema.metadata[PART_KEY])
 
 
 def done_parts(root: Path) -> dict[str, dict]:
@@ -97,8 +104,8 @@ def done_parts(root: Path) -> dict[str, dict]:
         return {}
     for tmp in d.glob("*.tmp"):
         tmp.unlink()
-    return {p.name.removesuffix(".parquet"): read_part_info(p)
-            for p in sorted(d.glob("*.parquet"))}
+    return {p.name.removesuffix(PART_SUFFIX): read_part_info(p)
+            for p in sorted(d.glob(f"*{PART_SUFFIX}"))}
 
 
 class _Shard:
@@ -139,7 +146,7 @@ def pack(root: Path, ids_by_split: dict[str, list[str]], schema: pa.Schema, shar
         shard: _Shard | None = None
         numbered = 0
         for sid in ids_by_split.get(split, []):
-            t = pq.read_table(part_path(root, sid)).replace_schema_metadata(None)
+            t = _open_part(part_path(root, sid)).read_all().replace_schema_metadata(None)
             if t.num_rows == 0:
                 continue
             t = t.set_column(t.schema.get_field_index("index"), "index",
@@ -165,6 +172,6 @@ def remove_parts(root: Path) -> None:
         d.rmdir()
 
 
-__all__ = ["INFO", "MANIFEST", "ROW_GROUP", "SCENARIOS", "SPLIT_ORDER", "atomic_write",
-           "done_parts", "pack", "part_path", "read_part_info", "remove_parts", "sha256",
-           "write_json", "write_part"]
+__all__ = ["INFO", "MANIFEST", "PART_SUFFIX", "ROW_GROUP", "SCENARIOS", "SPLIT_ORDER",
+           "atomic_write", "done_parts", "pack", "part_path", "read_part_info", "remove_parts",
+           "sha256", "write_json", "write_part"]

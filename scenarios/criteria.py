@@ -139,6 +139,10 @@ class CriteriaConfig:
     completion_pct: float = 99.0
     completion_end_m: float = 10.0
     progress_window_m: int = 40  # route points searched ahead of the last progress point
+    # False: only the route-end monitors run (route progress with its deviation and off-route
+    # distance, blocked, the route timeout), so a run ends exactly when it would with every
+    # criterion but records no other infraction (dataset generation needs no scores)
+    infractions: bool = True
 
     def route_timeout_s(self, route_length_m: float) -> float:
         """Route timeout (s): length / timeout_speed_mps + timeout_extra_s unless overridden."""
@@ -521,11 +525,11 @@ class Criteria:
               cfg: CriteriaConfig | None = None) -> Criteria:
         cfg = cfg or CriteriaConfig()
         progress = RouteProgress(world, route, cfg, scenarios)
-        parts: list[Criterion] = [
-            progress, CollisionCriterion(cfg), RedLightCriterion(world),
-            StopSignCriterion(world, cfg), MinSpeedCriterion(progress, cfg),
-            YieldEmergencyCriterion(cfg), ScenarioTimeoutCriterion(scenarios),
-            BlockedCriterion(cfg)]
+        watchers: list[Criterion] = [
+            CollisionCriterion(cfg), RedLightCriterion(world), StopSignCriterion(world, cfg),
+            MinSpeedCriterion(progress, cfg), YieldEmergencyCriterion(cfg),
+            ScenarioTimeoutCriterion(scenarios)] if cfg.infractions else []
+        parts: list[Criterion] = [progress, *watchers, BlockedCriterion(cfg)]
         return Criteria(cfg, progress, parts, cfg.route_timeout_s(progress.length_m))
 
     def update(self, world, events: Sequence) -> str:

@@ -22,6 +22,7 @@ from dataset.generate import generate
 from dataset.jobs import plan_jobs, run_job
 from dataset.record import RECORDED
 from dataset.schema import SCHEMA_VERSION, row_schema
+from dataset.shards import PART_SUFFIX
 from scenarios.route_file import read_routes
 from tests.dataset.gen_helpers import LIMIT, TINY, tiny_dataset
 
@@ -105,12 +106,12 @@ def test_resume_after_kill_mid_scenario_equals_uninterrupted(tiny, routes_xml, t
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     parts = killed / "parts"
     deadline = time.time() + 120
-    while time.time() < deadline and not (parts.is_dir() and any(parts.glob("*.parquet"))):
+    while time.time() < deadline and not (parts.is_dir() and any(parts.glob(f"*{PART_SUFFIX}"))):
         time.sleep(0.05)
     time.sleep(0.3)  # into the next scenario
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    done = list(parts.glob("*.parquet"))
+    done = list(parts.glob(f"*{PART_SUFFIX}"))
     assert 1 <= len(done) < LIMIT, "the kill must land after one scenario and before the end"
     assert not (killed / "meta/manifest.json").exists()
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -227,3 +228,23 @@ def test_min_speed_checkpoints_against_all_background_traffic():
     assert _min_speed_run(parts, 370.0) == [50.0, 80.0]
     # as fast as the traffic's mean (standing background cars included) is no infraction
     assert _min_speed_run([(0, 400, 5.0)], 400.0) == []
+
+
+def test_route_end_monitors_alone_end_runs_as_all_criteria_do():
+    """infractions=False keeps the run (digests, termination, RC) and drops only the
+    infractions that do not end a route."""
+    route = short_route()
+    for make, limit, cfg in ((lambda: ([ParkedCarAhead(25)], RamDriver()), 30.0,
+                              CriteriaConfig()),
+                             (lambda: ([], StillDriver()), None, CriteriaConfig(blocked_s=5.0)),
+                             (lambda: ([], make_driver("follower")), None, CriteriaConfig())):
+        scenarios, driver = make()
+        full = run_route(config(), route, driver, 0, scenarios=scenarios, max_s=limit,
+                         criteria_config=cfg)
+        scenarios, driver = make()
+        ends = run_route(config(), route, driver, 0, scenarios=scenarios, max_s=limit,
+                         criteria_config=replace(cfg, infractions=False))
+        assert (ends.termination, ends.digests) == (full.termination, full.digests)
+        assert ends.results["scores"]["RC"] == full.results["scores"]["RC"]
+        assert kinds(ends) == [k for k in kinds(full) if k in (VEHICLE_BLOCKED, ROUTE_DEVIATION,
+                                                                ROUTE_TIMEOUT, OUTSIDE_ROUTE)]

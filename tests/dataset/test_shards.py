@@ -1,0 +1,43 @@
+"""Parts and shards on small hand-made tables: what a worker writes is what the packer reads."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from dataset.shards import PART_SUFFIX, done_parts, pack, part_path, write_part
+
+SCHEMA = pa.schema([("scenario_id", pa.string()), ("index", pa.int64()),
+                    ("front", pa.binary()),
+                    ("lidar", pa.list_(pa.list_(pa.float32(), 4)))])
+
+
+def _rows(sid: str, n: int, seed: int) -> pa.Table:
+    rng = np.random.default_rng(seed)
+    points = [rng.normal(size=(int(k), 4)).astype(np.float32) for k in rng.integers(0, 9, n)]
+    return pa.table({"scenario_id": [sid] * n, "index": np.full(n, -1, np.int64),
+                     "front": [rng.bytes(int(k)) for k in rng.integers(1, 50, n)],
+                     "lidar": pa.array([p.tolist() for p in points], SCHEMA.field("lidar").type)},
+                    schema=SCHEMA)
+
+
+def test_parts_round_trip_their_rows_and_info(tmp_path):
+    tables = {"a": _rows("a", 5, 0), "b": _rows("b", 0, 1), "c": _rows("c", 11, 2)}
+    for sid, t in tables.items():
+        path = write_part(tmp_path, sid, t, {"meta": {"frames": t.num_rows}, "sid": sid})
+        assert path == part_path(tmp_path, sid) and path.suffix == PART_SUFFIX
+    (tmp_path / "parts" / f"d{PART_SUFFIX}.tmp").write_bytes(b"killed mid-write")
+    info = done_parts(tmp_path)
+    assert info == {sid: {"meta": {"frames": t.num_rows}, "sid": sid}
+                    for sid, t in tables.items()}
+    assert not list((tmp_path / "parts").glob("*.tmp"))
+    manifest = pack(tmp_path, {"train": ["c", "b"], "val": ["a"]}, SCHEMA, 256.0)
+    assert manifest["total_rows"] == 16 and [s["rows"] for s in manifest["shards"]] == [11, 5]
+    got = [pq.read_table(tmp_path / s["path"]) for s in manifest["shards"]]
+    for t, (sid, first) in zip(got, (("c", 0), ("a", 11)), strict=True):
+        want = tables[sid].set_column(1, "index", pa.array(np.arange(first, first + t.num_rows)))
+        assert t.equals(want)
+    assert json.loads(json.dumps(manifest)) == manifest
