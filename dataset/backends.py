@@ -3,13 +3,19 @@ tasks (the optional extra `ray`: `ray.init(address=...)` joins an existing clust
 starts a local one). Each backend maps one picklable function over items and yields
 (item, result, error) as jobs finish, in completion order; an exception inside a job comes
 back as its `error` (formatted traceback) instead of stopping the others.
+
+The process pool gives each worker one item at a time and keeps items of one `group` (e.g. the
+town of a scenario job) on the workers that ran that group before, so that what a worker
+caches per group (a town's map, its static geometry) is built by as few workers as possible
+(`Affinity`). Where an item runs never changes its result.
 """
 
 from __future__ import annotations
 
 import os
 import traceback
-from collections.abc import Callable, Iterable, Iterator
+from collections import deque
+from collections.abc import Callable, Hashable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
@@ -18,6 +24,7 @@ from typing import Any
 BACKENDS = ("process", "ray")
 
 Outcome = tuple[Any, Any, str | None]
+Group = Callable[[Any], Hashable]
 
 
 def _init_worker() -> None:
@@ -35,29 +42,85 @@ def _guarded(fn: Callable, item: Any) -> tuple[Any, str | None]:
         return None, traceback.format_exc()
 
 
+def _in_worker(fn: Callable, item: Any) -> tuple[int, Any, str | None]:
+    """`_guarded` in a pool worker, with the worker's process id."""
+    return (os.getpid(), *_guarded(fn, item))
+
+
+class Affinity:
+    """Which pending item a free worker runs next: the first (in item order) of a group that
+    worker ran before; else of a group no worker has taken yet; else of the group with the
+    most items left (the first such group on a tie). Without `group` every item is its own
+    group, so items go out in order."""
+
+    def __init__(self, items: Iterable, group: Group | None = None):
+        self.left: dict[Hashable, deque] = {}  # group -> its pending items, in item order
+        for k, item in enumerate(items):
+            self.left.setdefault(k if group is None else group(item), deque()).append(item)
+        self.ran: dict[int, set[Hashable]] = {}  # worker id -> the groups it ran
+        self.taken: set[Hashable] = set()
+
+    def __len__(self) -> int:
+        return sum(len(q) for q in self.left.values())
+
+    def pending(self) -> list:
+        """The items not taken yet, in group order."""
+        return [item for q in self.left.values() for item in q]
+
+    def done(self, worker: int, item_group: Hashable) -> None:
+        """`worker` ran an item of `item_group`."""
+        self.ran.setdefault(worker, set()).add(item_group)
+
+    def take(self, worker: int | None) -> tuple[Hashable, Any]:
+        """(group, item) for `worker` (None: a worker not known yet) to run next."""
+        ran = self.ran.get(worker, set())
+        keys = list(self.left)
+        key = next((k for k in keys if k in ran), None)
+        if key is None:
+            key = next((k for k in keys if k not in self.taken), None)
+        if key is None:
+            key = max(keys, key=lambda k: len(self.left[k]))
+        q = self.left[key]
+        item = q.popleft()
+        if not q:
+            del self.left[key]
+        self.taken.add(key)
+        return key, item
+
+
 def _inline(fn: Callable, items: Iterable) -> Iterator[Outcome]:
     for item in items:
         yield (item, *_guarded(fn, item))
 
 
-def _process(fn: Callable, items: Iterable, workers: int) -> Iterator[Outcome]:
-    pending = list(items)[::-1]
+def _process(fn: Callable, items: Iterable, workers: int, group: Group | None
+             ) -> Iterator[Outcome]:
+    plan = Affinity(items, group)
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
                              initializer=_init_worker) as pool:
         running = {}
-        while pending or running:
-            while pending and len(running) < 2 * workers:  # keep a short queue per worker
-                item = pending.pop()
-                running[pool.submit(_guarded, fn, item)] = item
+
+        def submit(worker: int | None) -> None:
+            key, item = plan.take(worker)
+            running[pool.submit(_in_worker, fn, item)] = key, item
+
+        while plan and len(running) < workers:
+            submit(None)
+        while running:
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for fut in done:
-                item = running.pop(fut)
+                key, item = running.pop(fut)
                 try:
-                    yield (item, *fut.result())
+                    worker, result, err = fut.result()
                 except BrokenProcessPool as e:  # a worker died (killed, out of memory)
-                    for lost in [item, *running.values(), *pending[::-1]]:
-                        yield lost, None, f"worker process died: {e}"
+                    lost = [item, *(it for _, it in running.values()), *plan.pending()]
+                    for it in lost:
+                        yield it, None, f"worker process died: {e}"
                     return
+                plan.done(worker, key)
+                if plan:  # the worker that finished is the one free to take the next item
+                    submit(worker)
+                yield item, result, err
 
 
 def _ray(fn: Callable, items: Iterable, workers: int, address: str | None) -> Iterator[Outcome]:
@@ -78,15 +141,17 @@ def _ray(fn: Callable, items: Iterable, workers: int, address: str | None) -> It
 
 
 def run_all(fn: Callable, items: Iterable, workers: int = 2, backend: str = "process",
-            address: str | None = None) -> Iterator[Outcome]:
-    """Map `fn` over `items` on `backend` with `workers` workers (1 with "process": inline)."""
+            address: str | None = None, group: Group | None = None) -> Iterator[Outcome]:
+    """Map `fn` over `items` on `backend` with `workers` workers (1 with "process": inline).
+    group: an item's group for the process pool's scheduling (module docstring; Ray and
+    inline runs ignore it)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; one of {BACKENDS}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if backend == "ray":
         return _ray(fn, items, workers, address)
-    return _inline(fn, items) if workers == 1 else _process(fn, items, workers)
+    return _inline(fn, items) if workers == 1 else _process(fn, items, workers, group)
 
 
-__all__ = ["BACKENDS", "run_all"]
+__all__ = ["BACKENDS", "Affinity", "run_all"]

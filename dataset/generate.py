@@ -5,7 +5,8 @@ CoT-labelled dataset folder (layout in ../shared/DESIGN.md and dataset.shards).
     drivecot-generate --routes train --out DIR --workers 2
     drivecot-generate --routes my_routes.xml --out DIR --resolution 704x384 --no-lidar
 
-Each scenario is a job (dataset.jobs) run on a backend (dataset.backends); a finished job is a
+Each scenario is a job (dataset.jobs) run on a backend (dataset.backends; the process pool
+keeps the jobs of one town on the workers that ran that town before); a finished job is a
 part file, so a killed run started again with the same arguments skips what is done and gives
 the same dataset as an uninterrupted run. A job that raises is reported with its seed and
 retried once after the others; what still fails is left out and listed in the summary (and in
@@ -74,6 +75,11 @@ def _work(job: ScenarioJob, cfg: GenerateConfig, root: Path) -> dict:
             "peak_rss_bytes": res.peak_rss_bytes}
     write_part(root, job.scenario_id, res.table, info)
     return info
+
+
+def _town(job: ScenarioJob) -> str:
+    """A job's town: the pool keeps a town's jobs on the workers that built its map."""
+    return job.route.town
 
 
 def _check_plan(out: Path, plan: dict) -> None:
@@ -171,7 +177,7 @@ def generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateCo
     queue = todo
     for attempt in (1, 2):
         again = []
-        for job, info, err in run_all(work, queue, workers, backend, address):
+        for job, info, err in run_all(work, queue, workers, backend, address, group=_town):
             if err is not None:
                 seed = job_seed(cfg, job.scenario_id)
                 last = err.strip().splitlines()[-1]

@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from dataset.backends import run_all
+from dataset.backends import Affinity, run_all
 from dataset.generate import generate
 from scenarios.route_file import read_routes
 from tests.dataset.gen_helpers import LIMIT, TINY
@@ -20,13 +20,33 @@ def _square_or_fail(x: int) -> int:
     return x * x
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_results_and_errors_come_back_once(workers):
+@pytest.mark.parametrize(("workers", "group"), [(1, None), (2, None), (2, lambda x: x % 2)])
+def test_results_and_errors_come_back_once(workers, group):
     out = {item: (res, err) for item, res, err in
-           run_all(_square_or_fail, range(6), workers, "process")}
+           run_all(_square_or_fail, range(6), workers, "process", group=group)}
     assert sorted(out) == list(range(6))
     assert all(out[i] == (i * i, None) for i in (0, 1, 2, 4, 5))
     assert out[3][0] is None and "ValueError: three is bad" in out[3][1]
+
+
+def test_affinity_keeps_a_group_on_its_workers():
+    """Two workers over towns a (3 jobs), b (2), c (2): each starts a town of its own, stays
+    on it, then takes a town nobody has run, then helps with what is left."""
+    plan = Affinity(["a1", "a2", "b1", "a3", "b2", "c1", "c2"], group=lambda j: j[0])
+    assert [plan.take(None), plan.take(None)] == [("a", "a1"), ("b", "b1")]
+    order = []
+    for worker, ran in ((1, "a"), (2, "b"), (2, "b"), (1, "a"), (1, "a")):
+        plan.done(worker, ran)
+        order.append((worker, plan.take(worker)[1]))
+    assert order == [(1, "a2"), (2, "b2"), (2, "c1"), (1, "a3"), (1, "c2")]
+    assert not plan and plan.pending() == []
+
+
+def test_affinity_without_groups_keeps_item_order():
+    plan = Affinity(range(4))
+    assert [plan.take(None)[1] for _ in range(2)] == [0, 1]
+    plan.done(7, 0)
+    assert [plan.take(7)[1], plan.take(7)[1]] == [2, 3] and len(plan) == 0
 
 
 def test_bad_backend_or_workers():

@@ -95,6 +95,15 @@ def test_same_seed_same_checksums_other_seed_differs(tiny, routes_xml, tmp_path)
                     json.loads((other / "meta/manifest.json").read_text())["shards"]]
 
 
+def test_two_workers_give_the_same_dataset(tiny, routes_xml, tmp_path):
+    out, _ = tiny
+    pooled = tmp_path / "pooled"
+    generate(read_routes(routes_xml), routes_xml.stem, pooled, TINY, workers=2, limit=LIMIT,
+             stream=io.StringIO())
+    assert json.loads((out / "meta/manifest.json").read_text()) == json.loads(
+        (pooled / "meta/manifest.json").read_text())
+
+
 def test_resume_after_kill_mid_scenario_equals_uninterrupted(tiny, routes_xml, tmp_path):
     out, _ = tiny
     cfg = tmp_path / "tiny.json"
