@@ -20,7 +20,9 @@ import hashlib
 import json
 import os
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -108,40 +110,38 @@ def done_parts(root: Path) -> dict[str, dict]:
             for p in sorted(d.glob(f"*{PART_SUFFIX}"))}
 
 
+@dataclass
 class _Shard:
-    """One shard being written: rows go to "<path>.tmp", `close` renames it and returns its
-    manifest entry."""
+    """One shard to write: its split, its number in the split and its scenarios' rows."""
 
-    def __init__(self, root: Path, split: str, number: int, schema: pa.Schema, opts: dict):
-        self.rel = f"data/{split}/shard-{number:05d}.parquet"
-        self.split = split
-        self.path = root / self.rel
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = self.path.with_name(self.path.name + ".tmp")
-        self.writer = pq.ParquetWriter(self.tmp, schema, **opts)
-        self.rows, self.nbytes, self.scenarios = 0, 0, []
+    split: str
+    number: int
+    tables: list[tuple[str, pa.Table]] = field(default_factory=list)
+    nbytes: int = 0
 
     def add(self, scenario_id: str, table: pa.Table) -> None:
-        self.writer.write_table(table, row_group_size=ROW_GROUP)
-        self.scenarios.append(scenario_id)
-        self.rows += table.num_rows
+        self.tables.append((scenario_id, table))
         self.nbytes += table.nbytes
 
-    def close(self) -> dict:
-        self.writer.close()
-        os.replace(self.tmp, self.path)
-        return {"path": self.rel, "split": self.split, "rows": self.rows,
-                "bytes": self.path.stat().st_size, "sha256": sha256(self.path),
-                "scenarios": self.scenarios}
+    def write(self, root: Path, schema: pa.Schema, opts: dict) -> dict:
+        """Write "<path>.tmp", rename it and return the shard's manifest entry."""
+        rel = f"data/{self.split}/shard-{self.number:05d}.parquet"
+        path = root / rel
+        with atomic_write(path) as tmp, pq.ParquetWriter(tmp, schema, **opts) as writer:
+            for _, t in self.tables:
+                writer.write_table(t, row_group_size=ROW_GROUP)
+        return {"path": rel, "split": self.split, "rows": sum(t.num_rows for _, t in self.tables),
+                "bytes": path.stat().st_size, "sha256": sha256(path),
+                "scenarios": [sid for sid, _ in self.tables]}
 
 
-def pack(root: Path, ids_by_split: dict[str, list[str]], schema: pa.Schema, shard_mb: float
-         ) -> dict:
-    """Write the shards from the parts (module docstring) and return the manifest. Parts are
-    not removed here (see `remove_parts`), so a crash while packing loses nothing."""
-    opts = _writer_options(schema)
+def pack(root: Path, ids_by_split: dict[str, list[str]], schema: pa.Schema, shard_mb: float,
+         threads: int = 2) -> dict:
+    """Write the shards from the parts (module docstring), `threads` shards at a time (Parquet
+    encoding and hashing release the GIL), and return the manifest. Parts are not removed
+    here (see `remove_parts`), so a crash while packing loses nothing."""
     index = 0
-    shards: list[dict] = []
+    shards: list[_Shard] = []
     for split in SPLIT_ORDER:
         shard: _Shard | None = None
         numbered = 0
@@ -153,15 +153,16 @@ def pack(root: Path, ids_by_split: dict[str, list[str]], schema: pa.Schema, shar
                              pa.array(np.arange(index, index + t.num_rows, dtype=np.int64)))
             index += t.num_rows
             if shard is None:
-                shard = _Shard(root, split, numbered, schema, opts)
+                shard = _Shard(split, numbered)
+                shards.append(shard)
                 numbered += 1
             shard.add(sid, t)
             if shard.nbytes >= shard_mb * 1e6:
-                shards.append(shard.close())
                 shard = None
-        if shard is not None:
-            shards.append(shard.close())
-    return {"schema_version": SCHEMA_VERSION, "total_rows": index, "shards": shards}
+    opts = _writer_options(schema)
+    with ThreadPoolExecutor(max(1, threads)) as pool:
+        entries = list(pool.map(lambda sh: sh.write(root, schema, opts), shards))
+    return {"schema_version": SCHEMA_VERSION, "total_rows": index, "shards": entries}
 
 
 def remove_parts(root: Path) -> None:

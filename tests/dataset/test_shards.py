@@ -41,3 +41,18 @@ def test_parts_round_trip_their_rows_and_info(tmp_path):
         want = tables[sid].set_column(1, "index", pa.array(np.arange(first, first + t.num_rows)))
         assert t.equals(want)
     assert json.loads(json.dumps(manifest)) == manifest
+
+
+def test_shards_written_in_threads_equal_those_written_one_by_one(tmp_path):
+    ids = [f"s{k}" for k in range(5)]
+    manifests = []
+    for threads in (1, 3):
+        root = tmp_path / str(threads)
+        for k, sid in enumerate(ids):
+            write_part(root, sid, _rows(sid, 3 + k, k), {})
+        manifests.append(pack(root, {"train": ids[:4], "test": ids[4:]}, SCHEMA, 1e-4,
+                              threads=threads))
+    assert manifests[0] == manifests[1]
+    assert [(s["split"], s["scenarios"]) for s in manifests[0]["shards"]] == [
+        ("train", ["s0"]), ("train", ["s1"]), ("train", ["s2"]), ("train", ["s3"]),
+        ("test", ["s4"])]
