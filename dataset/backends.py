@@ -16,7 +16,7 @@ import os
 import traceback
 from collections import deque
 from collections.abc import Callable, Hashable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any
@@ -98,7 +98,7 @@ def _process(fn: Callable, items: Iterable, workers: int, group: Group | None
     plan = Affinity(items, group)
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
                              initializer=_init_worker) as pool:
-        running = {}
+        running: dict[Future, tuple[Hashable, Any]] = {}  # future -> (group, item)
 
         def submit(worker: int | None) -> None:
             key, item = plan.take(worker)
