@@ -183,6 +183,7 @@ class Scenario:
             if self.ego_arc >= self.trigger_arc - TRIGGER_M and near < TRIGGER_LATERAL_M:
                 self.triggered = True
                 self.t_trigger = float(world.t)
+                self._quiet_junction(world)
                 self.start(world)
             return
         self.update(world)
@@ -191,6 +192,20 @@ class Scenario:
         elif self.TIMEOUT and world.t - self.t_trigger > float(self.p("timeout_s")):
             self.timed_out = True
             self.finish(world)
+
+    def _quiet_junction(self, world) -> None:
+        """A junction scenario clears the next junction on the route of background traffic
+        (the leaderboard's junction scenarios start with the Background Activity's
+        HandleJunctionScenario; `World.quiet_junction`)."""
+        from scenarios.catalog import SCENARIO_TYPES
+
+        entry = SCENARIO_TYPES.get(self.TYPE)
+        if entry is None or entry.place != "junction":
+            return
+        ahead = world.map.lanes.junction[self.route.lanes[self.trigger_index:]]
+        hit = np.flatnonzero(ahead >= 0)
+        if len(hit):
+            world.quiet_junction(int(ahead[hit[0]]))
 
     def finish(self, world) -> None:
         """End the scenario (flows stop; actors stay until traffic upkeep or the route ends)."""

@@ -93,7 +93,8 @@ def replay_worlds(log: RunLog | Path | str, scenarios: Sequence[Scenario] = ()
     world = World(config_from_dict(log.meta["config"]))
     route = log.route
     start = log.meta.get("start") or [*route.points[0], route.heading[0]]
-    world.reset(int(log.meta["seed"]), np.asarray(start[:2], float), float(start[2]))
+    world.reset(int(log.meta["seed"]), np.asarray(start[:2], float), float(start[2]),
+                route=route)
     if not scenarios and log.meta.get("scenario_specs"):  # rebuilt from the log
         from scenarios.registry import make_scenario
 

@@ -11,7 +11,7 @@ scenarios.drivers:IDMDriver (pure pursuit + IDM behind the vehicle ahead, the na
 Any "module:Class" string works too. `run_spec` runs one route of a route file (its town, dense
 route, scenarios and weather keyframes).
 
-Tick order (the replay repeats it): `World.reset(seed, route start, route heading)`, each
+Tick order (the replay repeats it): `World.reset(seed, route start, route heading, route)`, each
 scenario's `setup(world, route)`, then per tick: each scenario's `tick(world)`, the driver's
 `step(world)`, `World.step(*control)`, the criteria's `update(world, events)`; the run ends on a
 termination (completed / route_dev / vehicle_blocked / route_timeout) or at `max_s` (max_time).
@@ -58,7 +58,7 @@ import numpy as np
 
 from scenarios.criteria import MAX_TIME, Criteria, CriteriaConfig, Infraction
 from scenarios.metrics import route_results
-from sim.config import WorldConfig
+from sim.config import SUB_CONFIGS, WorldConfig
 from sim.follower import RouteFollower
 from sim.map import Map
 from sim.route import Route
@@ -155,7 +155,7 @@ def _tuples(d: dict) -> dict:
 def config_from_dict(d: dict) -> WorldConfig:
     """Inverse of `config_to_dict` (JSON lists back to the tuples the configs hold)."""
     d = dict(d)
-    for k in ("traffic", "ego"):
+    for k in SUB_CONFIGS:
         if isinstance(d.get(k), dict):
             d[k] = _tuples(d[k])
     d["map_params"] = _tuples(d.get("map_params", {}))
@@ -245,7 +245,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         if pose is not None:
             start_xy, start_h = np.asarray(pose[0], float), float(pose[1])
             start_speed = 0.0
-    world.reset(seed, start_xy, start_h, float(start_speed))
+    world.reset(seed, start_xy, start_h, float(start_speed), route=route)
     kept = []
     for sc in scenarios:  # one scenario that cannot be placed does not end the run
         try:

@@ -6,12 +6,14 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from sim.corridor import CorridorConfig
 from sim.ego import EgoConfig
 from sim.maps import map_params
 from sim.sensors.weather import Weather, weather_from_name
 from sim.traffic import TrafficConfig
 
 DT = 1.0 / 20.0  # the fixed simulation step (s)
+SUB_CONFIGS = {"traffic": TrafficConfig, "ego": EgoConfig, "corridor": CorridorConfig}
 
 
 @dataclass(frozen=True)
@@ -21,6 +23,10 @@ class WorldConfig:
     map / map_seed / map_params: which map builder, its seed and parameter overrides.
     vehicles_count / pedestrians_count: background actors held within `traffic_radius_m` of
     the ego (spawned at least `spawn_min_dist_m` away once the episode runs).
+    corridor: in an episode reset with a route (`World.reset(route=...)`), where along it the
+    background vehicles are spawned and kept (sim.corridor: the leaderboard's Background
+    Activity populates the ego's route only); without a route, or disabled, anywhere within
+    the radius.
     weather: the CARLA weather preset name (sim.sensors.weather.PRESETS) or a `Weather` value
     that sets weather and time of day for the episode's sensors (`resolve_weather`); a runner
     may change `World.weather` during the episode (a route's weather keyframes).
@@ -35,6 +41,7 @@ class WorldConfig:
     spawn_min_dist_m: float = 40.0
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     ego: EgoConfig = field(default_factory=EgoConfig)
+    corridor: CorridorConfig = field(default_factory=CorridorConfig)
     weather: str | Weather = "ClearNoon"
 
     def __post_init__(self):
@@ -59,7 +66,8 @@ class WorldConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> WorldConfig:
-        """Build from a flat dict; nested `traffic` / `ego` dicts override those configs.
+        """Build from a flat dict; nested `traffic` / `ego` / `corridor` dicts override those
+        configs.
         A `weather` dict gives a `Weather` by field names (as `dataclasses.asdict` writes it).
         Unknown keys raise ValueError naming the key."""
         names = {f.name for f in dataclasses.fields(cls)}
@@ -67,8 +75,8 @@ class WorldConfig:
         for k, v in d.items():
             if k not in names:
                 raise ValueError(f"config: unknown key {k!r} (value {v!r}); known: {sorted(names)}")
-            if k in ("traffic", "ego") and isinstance(v, dict):
-                sub = TrafficConfig if k == "traffic" else EgoConfig
+            if k in SUB_CONFIGS and isinstance(v, dict):
+                sub = SUB_CONFIGS[k]
                 sub_names = {f.name for f in dataclasses.fields(sub)}
                 for kk in v:
                     if kk not in sub_names:

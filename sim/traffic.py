@@ -31,12 +31,13 @@ background_manager.py), whose vehicles the min-speed criterion compares the ego 
 - BA spawns its first vehicles standing (the leaderboard starts the ego standing too); a
   caller may cap the start speed of spawned vehicles (`spawn(max_start_mps=...)`, which
   `World.reset` sets to the ego's start speed).
-Where ours differs (not modelled): BA keeps its vehicles along the ego's route only (2 ahead
-and 2 behind per lane of the ego's road, opposite-lane and junction-entry sources), holds the
-ones ahead near the ego (their desired speed falls to zero between 30 and 45 m + 1.7 s x ego
-speed ahead), drives every vehicle at a share of the ego's speed limit and spawns source
-vehicles standing; ours keeps a pool spread within a radius of the ego, each vehicle at a share
-of its own lane's limit.
+- BA keeps its vehicles along the ego's route only; in a route run the world spawns and keeps
+  these vehicles in the route's corridor (sim.corridor, `WorldConfig.corridor`: `spawn(
+  allowed=...)` and `maintain(outside=..., allowed=...)`), else in a radius of the ego.
+Where ours differs (not modelled): BA holds the vehicles ahead near the ego (their desired
+speed falls to zero between 30 and 45 m + 1.7 s x ego speed ahead), drives every vehicle at a
+share of the ego's speed limit and spawns source vehicles standing; ours drives each vehicle
+at a share of its own lane's limit.
 """
 
 from __future__ import annotations
@@ -234,17 +235,22 @@ class Traffic:
     # ---- spawning ---------------------------------------------------------------------------
     def spawn(self, n: int, center: np.ndarray | None = None, radius_m: float = np.inf,
               min_dist_m: float = 0.0, occupants: tuple[np.ndarray, np.ndarray] | None = None,
-              max_start_mps: float = np.inf) -> np.ndarray:
+              max_start_mps: float = np.inf, allowed: np.ndarray | None = None
+              ) -> np.ndarray:
         """Spawn up to `n` actors on free lane spots between `min_dist_m` and `radius_m` from
-        `center` (anywhere when None). `occupants` (xy (M, 2), lane-free) are other actors to
-        keep clear of. Desired speeds: `speed_factor` times the lane's limit, at most
-        `max_speed_mps` (cyclists: `bike_speed_mps`); they start at 70 % of it (at most the
-        lane's curve speed), but not above `max_start_mps` (m/s). Returns the new ids."""
+        `center` (anywhere when None), and only on the spots `allowed` ((C,) bool over the
+        candidate spots `spawn_lane` / `spawn_s`) when given (a route corridor, sim.corridor).
+        `occupants` (xy (M, 2), lane-free) are other actors to keep clear of. Desired speeds:
+        `speed_factor` times the lane's limit, at most `max_speed_mps` (cyclists:
+        `bike_speed_mps`); they start at 70 % of it (at most the lane's curve speed), but not
+        above `max_start_mps` (m/s). Returns the new ids."""
         if n <= 0 or len(self.spawn_lane) == 0:
             return np.zeros(0, np.int64)
         cand = np.arange(len(self.spawn_lane))
+        if allowed is not None:
+            cand = cand[allowed]
         if center is not None:
-            dist = np.linalg.norm(self.spawn_xy - center, axis=1)
+            dist = np.linalg.norm(self.spawn_xy[cand] - center, axis=1)
             cand = cand[(dist <= radius_m) & (dist >= min_dist_m)]
         if len(cand) == 0:
             return np.zeros(0, np.int64)
@@ -360,14 +366,20 @@ class Traffic:
         return True
 
     def maintain(self, center: np.ndarray, count: int, radius_m: float, min_dist_m: float,
-                 occupants: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-        """Despawn actors (role 0 or 3) beyond `radius_m` of `center`; spawn up to `count`."""
+                 occupants: tuple[np.ndarray, np.ndarray] | None = None,
+                 outside: np.ndarray | None = None, allowed: np.ndarray | None = None) -> None:
+        """Despawn actors (role 0 or 3) beyond `radius_m` of `center` or flagged `outside`
+        ((T,) bool: off a route corridor); spawn up to `count` (on the `allowed` spots, as
+        `spawn`)."""
         far = np.sum((self.xy - center) ** 2, axis=1) > radius_m ** 2
+        if outside is not None:
+            far |= outside
         far &= (self.role == 0) | (self.role == 3)
         if far.any():
             self._keep(~far)
         if len(self) < count:
-            self.spawn(count - len(self), center, radius_m, min_dist_m, occupants)
+            self.spawn(count - len(self), center, radius_m, min_dist_m, occupants,
+                       allowed=allowed)
 
     def _extend(self, row: np.ndarray, kind: int) -> None:
         """Fill the -1 tail of a path row with random successors (cyclists prefer bike lanes)."""

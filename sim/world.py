@@ -12,9 +12,11 @@ import numpy as np
 from sim.actors import ActorTable, IdSource
 from sim.collisions import CollisionDetector, CollisionEvent
 from sim.config import DT, WorldConfig, resolve_weather
+from sim.corridor import RouteCorridor
 from sim.ego import EgoState, ego_step
 from sim.map import Map
 from sim.maps import build_map
+from sim.route import Route
 from sim.scripted import Scripted
 from sim.sensors.weather import Weather
 from sim.signals import Signals
@@ -54,9 +56,11 @@ class World:
         self._ego_r = np.full(3, config.ego.width_m / 2 + 0.2)
         self._empty = np.zeros(0)
 
-    def reset(self, seed: int, ego_xy: np.ndarray, ego_heading: float, ego_speed: float = 0.0
-              ) -> None:
-        """Start an episode: the ego at `ego_xy` (2,) m facing `ego_heading` rad."""
+    def reset(self, seed: int, ego_xy: np.ndarray, ego_heading: float, ego_speed: float = 0.0,
+              route: Route | None = None) -> None:
+        """Start an episode: the ego at `ego_xy` (2,) m facing `ego_heading` rad, at
+        `ego_speed` m/s. With the ego's `route`, background vehicles are spawned and kept in
+        its corridor (`WorldConfig.corridor`, sim.corridor) unless that is disabled."""
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self.weather = resolve_weather(self.config.weather)
@@ -76,10 +80,13 @@ class World:
         self._project_ego()
         self.light_state = self.signals.state(self.t)
         c = self.config
+        self.corridor = (RouteCorridor(self.map, route, c.corridor)
+                         if route is not None and c.corridor.enabled else None)
         ego_box = (self.ego.xy[None], np.zeros(1))
+        spots, count = self._corridor_spots()
         # the Background Activity's first vehicles stand beside an ego that stands
-        self.traffic.spawn(c.vehicles_count, self.ego.xy, c.traffic_radius_m, 12.0, ego_box,
-                           max_start_mps=self.ego.speed)
+        self.traffic.spawn(count, self.ego.xy, c.traffic_radius_m, 12.0, ego_box,
+                           max_start_mps=self.ego.speed, allowed=spots)
         self.walkers.spawn(c.pedestrians_count, self.ego.xy, c.traffic_radius_m)
         self._table: ActorTable | None = None
         self._shape_key: tuple | None = None
@@ -104,12 +111,36 @@ class World:
         if self.steps % MAINTAIN_EVERY == 0:
             c = self.config
             others = np.vstack([e.xy[None], sc.xy])
-            tr.maintain(e.xy, c.vehicles_count, c.traffic_radius_m, c.spawn_min_dist_m,
-                        (others, np.zeros(len(others))))
+            spots, count = self._corridor_spots()
+            outside = None
+            if self.corridor is not None:
+                outside = ~self.corridor.inside(tr.lane, tr.s, self.corridor.locate(e.xy),
+                                                e.speed, c.corridor.despawn_margin_m)
+            tr.maintain(e.xy, count, c.traffic_radius_m, c.spawn_min_dist_m,
+                        (others, np.zeros(len(others))), outside, spots)
             wk.maintain(e.xy, c.pedestrians_count, c.traffic_radius_m)
         self._table = None
         self.events = self._collide()
         return self.events
+
+    def quiet_junction(self, junction_id: int) -> None:
+        """Clear junction `junction_id` of background traffic and keep it clear (its side
+        entries and exits leave the route corridor, `RouteCorridor.quiet`; without a corridor
+        nothing changes)."""
+        if self.corridor is not None:
+            self.corridor.quiet(junction_id)
+
+    def _corridor_spots(self) -> tuple[np.ndarray | None, int]:
+        """The traffic's spawn spots (C,) bool inside the route corridor's window around the
+        ego and how many vehicles the pool holds (without a corridor: None, every spot, and
+        `vehicles_count`)."""
+        count = self.config.vehicles_count
+        if self.corridor is None:
+            return None, count
+        tr = self.traffic
+        spots = self.corridor.inside(tr.spawn_lane, tr.spawn_s,
+                                     self.corridor.locate(self.ego.xy), self.ego.speed)
+        return spots, self.corridor.capacity(spots, tr.spawn_lane, count)
 
     def _collide(self) -> list[CollisionEvent]:
         """Collision events of this step over every actor. Only the pose columns are joined
