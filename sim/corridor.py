@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.map import LaneTable, Map
+from sim.map import Map
 from sim.route import Route
 
 CHUNK = 4096  # lane points per block of the nearest-route-point search
@@ -120,10 +120,11 @@ class RouteCorridor:
             exits = np.unique(exits[(exits >= 0)])
             exits = exits[lt.junction[exits] < 0]
             entries = np.asarray(junction.entries, np.int64)
+            to_end = lt.length[lane_of] - s_of
             pts = np.concatenate([
-                _points(lt, conn, lane_of, s_of, 0.0, np.inf),
-                _points(lt, entries, lane_of, s_of, -config.junction_entry_m, 0.0),
-                _points(lt, exits, lane_of, s_of, 0.0, config.junction_exit_m)])
+                _points(lane_of, s_of, conn, np.inf),
+                _points(lane_of, to_end, entries, config.junction_entry_m),
+                _points(lane_of, s_of, exits, config.junction_exit_m)])
             pts = pts[~self.member[pts]]
             self.member[pts] = True
             self.u[pts] = u_j
@@ -166,12 +167,8 @@ class RouteCorridor:
             du <= cfg.ahead_m + cfg.ahead_s * ego_speed + margin_m)
 
 
-def _points(lt: LaneTable, lanes: np.ndarray, lane_of: np.ndarray, s_of: np.ndarray, lo_m: float,
-            hi_m: float) -> np.ndarray:
-    """Packed point indices of `lanes` whose arc length lies in [lo_m, hi_m] m, where
-    negative bounds count back from the lane's end."""
-    idx = np.flatnonzero(np.isin(lane_of, lanes))
-    s, length = s_of[idx], lt.length[lane_of[idx]]
-    lo = np.where(lo_m < 0, length + lo_m, lo_m)
-    hi = np.where(hi_m <= 0, length + hi_m, hi_m)
-    return idx[(s >= lo) & (s <= hi)]
+def _points(lane_of: np.ndarray, dist: np.ndarray, lanes: np.ndarray, max_m: float
+            ) -> np.ndarray:
+    """Packed point indices of `lanes` whose distance `dist` (P,) m (from the lane's start, or
+    to its end) is at most `max_m` m (`lane_of` (P,): each point's lane)."""
+    return np.flatnonzero(np.isin(lane_of, lanes) & (dist <= max_m))
