@@ -89,6 +89,7 @@ class World:
                            max_start_mps=self.ego.speed, allowed=spots)
         self.walkers.spawn(c.pedestrians_count, self.ego.xy, c.traffic_radius_m)
         self._table: ActorTable | None = None
+        self._table_key: tuple = ()
         self._shape_key: tuple | None = None
         self.events = self._collide()
 
@@ -221,8 +222,12 @@ class World:
             lane=np.array([self.ego_lane]), s=np.array([self.ego_s]), role=np.zeros(1, np.int64))
 
     def actors(self) -> ActorTable:
-        """Every actor, the ego first (cached until the next step)."""
-        if self._table is None:
+        """Every actor, the ego first (cached until the next step, or until actors are added or
+        removed: every such change replaces an id array, which the cache key holds)."""
+        key = (self.traffic.id, self.walkers.id, self.scripted.id)
+        if self._table is None or any(a is not b for a, b in zip(key, self._table_key,
+                                                                 strict=True)):
+            self._table_key = key
             self._table = ActorTable.concat([self.ego_table(), self.traffic.table(),
                                              self.walkers.table(), self.scripted.table()])
         return self._table

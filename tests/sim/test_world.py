@@ -91,6 +91,26 @@ def test_actor_table_ids_unique_ego_first() -> None:
     assert tab.kind[tab.row(wid)] == ActorKind.PEDESTRIAN
 
 
+def test_actor_table_follows_adds_and_removes_between_steps() -> None:
+    """The cached table is rebuilt when a scenario adds or removes actors between two steps
+    (the expert reads it after the scenarios' update)."""
+    world = World(CONFIGS["urban"])
+    route = random_route(world.map, np.random.default_rng(1), 200.0)
+    world.reset(1, route.points[0], float(route.heading[0]))
+    world.step(0.0, 0.0, 0.0)
+    before = world.actors()
+    sid = world.scripted.add(ActorKind.BICYCLE, route.points[20], route.points[21], 0.0, 0.0)
+    assert sid in world.actors().id and sid not in before.id
+    world.scripted.remove([sid])
+    gone = int(world.traffic.id[0])
+    world.traffic.remove(np.array([gone]))
+    wid = int(world.walkers.id[0])
+    world.walkers.remove([wid])
+    ids = world.actors().id
+    assert sid not in ids and gone not in ids and wid not in ids
+    assert world.actors() is world.actors()  # unchanged actors: the cached table
+
+
 def test_fixed_step() -> None:
     """The world steps at a fixed 1/20 s: t == steps * 0.05."""
     assert DT == 0.05
