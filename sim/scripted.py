@@ -38,6 +38,9 @@ class Scripted:
         `speed_mps`. Returns its id."""
         if speed_mps < 0:
             raise ValueError(f"scripted actor: speed_mps = {speed_mps} must be >= 0")
+        if size is None and ActorKind(kind) not in SIZES:
+            raise ValueError(f"scripted actor: kind {ActorKind(kind).name} has no default size; "
+                             "pass size=(length, width, height) in m")
         start = np.asarray(start_xy, float)
         end = np.asarray(end_xy, float)
         d = end - start

@@ -150,3 +150,15 @@ def test_script_crossing_anywhere(kind: ActorKind) -> None:
         w.step(0.0, 0.0, 1.0)
     a = w.actors()
     assert np.allclose(a.xy[a.row(aid)], end, atol=1e-6)
+
+
+def test_scripted_add_without_a_size_for_its_kind_is_refused_whole() -> None:
+    """A kind with no default size needs `size=`: refused before any column changes."""
+    world = World(CONFIGS["urban"])
+    route = random_route(world.map, np.random.default_rng(1), 200.0)
+    world.reset(1, route.points[0], float(route.heading[0]))
+    before = len(world.scripted.id)
+    with pytest.raises(ValueError, match="STATIC has no default size"):
+        world.scripted.add(ActorKind.STATIC, route.points[20], route.points[21], 0.0, 0.0)
+    assert len(world.scripted.id) == len(world.scripted.size) == before
+    world.step(0.0, 0.0, 0.0)  # the world still steps
