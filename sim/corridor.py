@@ -145,6 +145,11 @@ class RouteCorridor:
         a = max(0, self.k - LOCATE_BACK)
         b = min(len(self.route_z), self.k + LOCATE_AHEAD)
         self.k = a + int(np.argmin(np.abs(self.route_z[a:b] - complex(xy[0], xy[1]))))
+        return self.ego_u
+
+    @property
+    def ego_u(self) -> float:
+        """The ego's route coordinate (m) found by the last `locate`."""
         return float(self.route_u[self.k])
 
     def capacity(self, spots: np.ndarray, spot_lane: np.ndarray, count: int) -> int:

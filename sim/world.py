@@ -115,8 +115,8 @@ class World:
             spots, count = self._corridor_spots()
             outside = None
             if self.corridor is not None:
-                outside = ~self.corridor.inside(tr.lane, tr.s, self.corridor.locate(e.xy),
-                                                e.speed, c.corridor.despawn_margin_m)
+                outside = ~self.corridor.inside(tr.lane, tr.s, self.corridor.ego_u, e.speed,
+                                                c.corridor.despawn_margin_m)
             tr.maintain(e.xy, count, c.traffic_radius_m, c.spawn_min_dist_m,
                         (others, np.zeros(len(others))), outside, spots)
             wk.maintain(e.xy, c.pedestrians_count, c.traffic_radius_m)
@@ -134,7 +134,7 @@ class World:
     def _corridor_spots(self) -> tuple[np.ndarray | None, int]:
         """The traffic's spawn spots (C,) bool inside the route corridor's window around the
         ego and how many vehicles the pool holds (without a corridor: None, every spot, and
-        `vehicles_count`)."""
+        `vehicles_count`). Locates the ego on the corridor (`RouteCorridor.ego_u`)."""
         count = self.config.vehicles_count
         if self.corridor is None:
             return None, count
