@@ -33,7 +33,12 @@ def open_split(data: Path, split: str, n_frames: int,
 def clip_loader(dataset: Dataset, **kwargs: Any) -> DataLoader:
     """A DataLoader (`kwargs` as torch's) over `dataset` collating with ClipDataset.collate:
     ClipDataset batches are decoded straight into their batch tensor and arrive from the
-    workers without a copy; any other dataset of item dicts is collated as by default."""
+    workers without a copy; any other dataset of item dicts is collated as by default.
+    Worker processes persist across epochs unless `persistent_workers=False` is given (they
+    keep their open shards and shared-memory slots; a restart per epoch costs about a second
+    of imports and shard opening per worker)."""
+    if kwargs.get("num_workers", 0) > 0:
+        kwargs.setdefault("persistent_workers", True)
     return DataLoader(dataset, collate_fn=_reader().ClipDataset.collate, **kwargs)
 
 

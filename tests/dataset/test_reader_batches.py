@@ -4,8 +4,11 @@ a worker reuses a batch's shared memory only once the consumer has dropped it.""
 
 from __future__ import annotations
 
+import functools
+import os
 import pickle
 from multiprocessing.reduction import ForkingPickler
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,6 +79,27 @@ def test_workers_deliver_every_row_once_and_deterministically(tiny):
         _assert_batches_equal(a, c)
     for b in fast:  # every batch kept still holds its own clips (no slot was reused under it)
         _assert_batches_equal(b, _stacked(ds, b["index"].tolist()))
+
+
+def _note_start(folder: str, worker: int) -> None:
+    (Path(folder) / f"{os.getpid()}-{worker}").touch()
+
+
+@pytest.mark.parametrize("persistent", [None, False])
+def test_clip_loader_keeps_its_workers_across_epochs_unless_told_not_to(tiny, tmp_path,
+                                                                        persistent):
+    from agent.data import clip_loader
+
+    out, _ = tiny
+    ds = ClipDataset(out, "train", size=(32, 16))
+    kwargs = {} if persistent is None else {"persistent_workers": persistent}
+    dl = clip_loader(ds, batch_size=3, num_workers=2, **kwargs,
+                     worker_init_fn=functools.partial(_note_start, str(tmp_path)))
+    assert dl.collate_fn is ClipDataset.collate
+    epochs = [torch.cat([b["index"] for b in dl]).tolist() for _ in range(3)]
+    assert epochs[0] == epochs[1] == epochs[2] == ds.labels["index"].tolist()
+    assert len(list(tmp_path.iterdir())) == (2 if persistent is None else 6)
+    assert not clip_loader(ds, batch_size=3).persistent_workers  # no workers: no option
 
 
 def test_kept_batches_stay_intact_while_dropped_ones_are_reused(tiny):
