@@ -5,11 +5,13 @@ two routes of the built-in eval set, one worker (inline), through drivecot-eval'
     python bench/eval_speed.py [--agent file:examples/leaderboard_agent.py | ckpt:RUN/best.pt]
                                [--routes eval] [--route-ids eval-3-000 eval-3-001]
 
-Until the trained agent exists the default agent is the example leaderboard agent
-(examples/leaderboard_agent.py: one 320 x 160 front camera, GNSS, IMU, speedometer), named in
-the "agent" key. Last line, one JSON object: expert_s_per_km, agent_s_per_km (wall s / km
-driven), expert_real_time_factor, agent_real_time_factor (simulated s / wall s), the km and
-simulated s of each, their mean DS, and the routes.
+Issue 8 measures the trained `cpu-small` agent: pass its checkpoint (`--agent
+ckpt:RUN/best.pt`, made by drivecot-train; no weights ship with the project). Without one the
+agent is the example leaderboard agent (examples/leaderboard_agent.py: one 320 x 160 front
+camera, GNSS, IMU, speedometer), named in the "agent" key. Last line, one JSON object:
+expert_s_per_km, agent_s_per_km (wall s / km driven), expert_real_time_factor,
+agent_real_time_factor (simulated s / wall s), the km and simulated s of each, their mean DS,
+and the routes.
 """
 
 from __future__ import annotations
@@ -56,8 +58,8 @@ def main() -> None:
                 for name, agent in (("expert", "expert"), ("agent", a.agent))}
     out: dict = {"routes": [str(s.id) for s in specs], "workers": 1,
                  "agent": (f"{a.agent} (the example leaderboard agent: one 320x160 front "
-                           "camera, GNSS, IMU, speedometer; the trained agent does not exist "
-                           "yet)") if a.agent == EXAMPLE_AGENT else a.agent}
+                           "camera, GNSS, IMU, speedometer)") if a.agent == EXAMPLE_AGENT
+                 else a.agent}
     for name, r in runs.items():
         out[f"{name}_s_per_km"] = round(r["wall_s"] / max(r["km"], 1e-9), 2)
         out[f"{name}_real_time_factor"] = round(r["sim_s"] / r["wall_s"], 2)
