@@ -114,8 +114,9 @@ def test_resume_after_kill_mid_scenario_equals_uninterrupted(tiny, routes_xml, t
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     parts = killed / "parts"
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # generous: a loaded 2-core machine needs minutes
     while time.time() < deadline and not (parts.is_dir() and any(parts.glob(f"*{PART_SUFFIX}"))):
+        assert proc.poll() is None, "the generation ended before its first part was seen"
         time.sleep(0.05)
     time.sleep(0.3)  # into the next scenario
     proc.send_signal(signal.SIGKILL)
