@@ -24,9 +24,14 @@ The rules (REFERENCE.md section 4; names of the kinds are the leaderboard's):
   while on the sign's lane. Leaving the zone without having been below `stop_speed_mps`
   (0.1 m/s) inside it is one infraction.
 - outside_route_lanes: distance driven (m) while the ego's centre is farther from the dense
-  route than the route lane's half width plus `off_route_margin_m`; reported once at the end as
-  `value` = percentage of the route length (the multiplier is 1 - value / 100). Not counted
-  while a scenario's `suspends_off_route` is true (see `ScenarioLike`).
+  route than the route lane's half width plus `off_route_margin_m` and it is not on a parallel
+  lane of the route (a same-direction driving lane beside the route's lane at the nearest route
+  point, `LaneTable.left` / `right` chains, with its centre within that lane's half width plus
+  the margin): as CARLA's OutsideRouteLanesTest, which only counts driving outside the driving
+  lanes or against their direction, so that a lane change to let an emergency vehicle pass
+  (YieldToEmergencyVehicle) is no infraction. Reported once at the end as `value` = percentage
+  of the route length (the multiplier is 1 - value / 100). Not counted while a scenario's
+  `suspends_off_route` is true (see `ScenarioLike`).
 - min_speed_infractions (the leaderboard's MinimumSpeedRouteTest, 4 checkpoints): each tick
   with any background traffic (non-ego vehicles and bicycles of role 0 or 3, i.e. what
   `World` keeps around the ego, as CARLA's background activity does; standing ones count,
@@ -46,7 +51,8 @@ The rules (REFERENCE.md section 4; names of the kinds are the leaderboard's):
   passes `route_timeout_s(route length)` = length / `timeout_speed_mps` (2 m/s) +
   `timeout_extra_s` (60 s)). Each is also recorded as an infraction for the results.
 - Route completion RC (%): the largest progress along the dense route (arc length of the
-  nearest route point, searched in a window ahead of the last one) over the route length. The
+  nearest route point, searched in a window ahead of the last one, while the ego is on the
+  route or on a parallel lane of it as for outside_route_lanes) over the route length. The
   route is completed at RC > 99 % with the ego within 10 m of the route's end.
 """
 
@@ -314,9 +320,31 @@ class StopSignCriterion(Criterion):
         self.stopped &= ~left
 
 
+PARALLEL_LANES = 4  # lanes walked on each side of the route's lane for a parallel lane
+
+
+def on_parallel_lane(lanes, route_lane: int, lane: int, d_m: float, margin_m: float) -> bool:
+    """Whether `lane` (with the ego `d_m` m right of its centre) is a same-direction driving
+    lane beside `route_lane` (up to PARALLEL_LANES over, through `LaneTable.left` / `right`)
+    and the ego is on it (|d_m| within its half width plus `margin_m`)."""
+    if lane < 0 or route_lane < 0 or lane == route_lane or \
+            abs(d_m) > float(lanes.width[lane]) / 2 + margin_m:
+        return False
+    for side in (lanes.left, lanes.right):
+        k = route_lane
+        for _ in range(PARALLEL_LANES):
+            k = int(side[k])
+            if k < 0:
+                break
+            if k == lane:
+                return True
+    return False
+
+
 class RouteProgress(Criterion):
     """Route completion, off-route distance and route deviation from the ego's distance to the
-    dense route (nearest point in a window ahead of the progress point)."""
+    dense route (nearest point in a window ahead of the progress point); a parallel lane of the
+    route counts as on it (module docstring)."""
 
     def __init__(self, world, route: Route, cfg: CriteriaConfig,
                  scenarios: Sequence[ScenarioLike] = ()) -> None:
@@ -327,23 +355,30 @@ class RouteProgress(Criterion):
         seg = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
         self.arc = np.concatenate([[0.0], np.cumsum(seg)])
         self.length_m = float(self.arc[-1]) if len(self.arc) else 0.0
-        self.half_width = world.map.lanes.width[np.maximum(route.lanes, 0)] / 2
+        self.lanes = world.map.lanes
+        self.route_lanes = np.asarray(route.lanes)
+        self.half_width = self.lanes.width[np.maximum(route.lanes, 0)] / 2
         self.i = 0
         self.dist_m = 0.0
+        self.on_route = True
         self.off_m = 0.0
         self.driven_m = 0.0
         self.prev_xy = np.array([world.ego.x, world.ego.y])
         self.deviated = False
-        self._locate(self.prev_xy)
+        self._locate(world, self.prev_xy)
 
-    def _locate(self, xy: np.ndarray) -> None:
+    def _locate(self, world, xy: np.ndarray) -> None:
         lo = max(self.i - 5, 0)
         hi = min(self.i + self.cfg.progress_window_m, len(self.points))
         d = np.hypot(*(self.points[lo:hi] - xy).T)
         j = int(np.argmin(d))
         self.dist_m = float(d[j])
         self.near = lo + j
-        if self.dist_m <= self.half_width[lo + j] + self.cfg.off_route_margin_m:
+        margin = self.cfg.off_route_margin_m
+        self.on_route = self.dist_m <= self.half_width[lo + j] + margin or on_parallel_lane(
+            self.lanes, int(self.route_lanes[lo + j]), int(world.ego_lane),
+            float(getattr(world, "ego_d", 0.0)), margin)
+        if self.on_route:
             self.i = max(self.i, lo + j)  # progress only counts on the route
 
     @property
@@ -368,8 +403,8 @@ class RouteProgress(Criterion):
         step = float(np.hypot(*(xy - self.prev_xy)))
         self.prev_xy = xy
         self.driven_m += step
-        self._locate(xy)
-        if self.dist_m > self.half_width[self.near] + self.cfg.off_route_margin_m and not any(
+        self._locate(world, xy)
+        if not self.on_route and not any(
                 getattr(sc, "suspends_off_route", False) for sc in self.scenarios):
             self.off_m += step
         if self.dist_m > self.cfg.deviation_m and not self.deviated:

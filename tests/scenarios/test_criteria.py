@@ -29,7 +29,8 @@ from scenarios.criteria import (
 from scenarios.runner import make_driver, run_route
 from sim.actors import ActorTable
 from sim.collisions import CollisionEvent
-from sim.route import Route
+from sim.follower import RouteFollower
+from sim.route import Route, planner_for
 from sim.types import ActorKind
 from sim.world import World
 from tests.scenarios.criteria_helpers import (
@@ -40,6 +41,7 @@ from tests.scenarios.criteria_helpers import (
     StraightDriver,
     TimesOut,
     config,
+    make_world,
     route_through,
     short_route,
 )
@@ -160,6 +162,34 @@ def test_leaving_the_route_is_off_route_then_deviation():
     off = [x for x in res.infractions if x.kind == OUTSIDE_ROUTE]
     assert len(off) == 1 and off[0].value > 0
     assert res.results["scores"]["RC"] < 20
+
+
+class OtherRouteDriver(RamDriver):
+    """Follows `other` (a route of its own) at 10 m/s instead of the route it is given."""
+
+    def __init__(self, other: Route) -> None:
+        super().__init__(10.0)
+        self.other = other
+
+    def reset(self, world_map, route: Route) -> None:
+        self.f = RouteFollower(self.other)
+
+
+def test_a_parallel_lane_is_on_the_route():
+    """As CARLA's OutsideRouteLanesTest / RouteCompletionTest: driving a same-direction lane
+    beside the route's (YieldToEmergencyVehicle asks for it) is neither off the route nor
+    without progress."""
+    cfg = config("highway")
+    world = make_world(cfg)
+    lt = world.map.lanes
+    lane = next(i for i in range(len(lt)) if lt.junction[i] < 0 and lt.right[i] >= 0
+                and lt.length[i] > 400)
+    planner = planner_for(world.map)
+    route = planner.plan_lanes((lane, 100.0), (lane, 350.0))
+    beside = planner.plan_lanes((int(lt.right[lane]), 100.0), (int(lt.right[lane]), 360.0))
+    res = run_route(cfg, route, OtherRouteDriver(beside), 0, world=world, max_s=60.0)
+    assert res.termination == COMPLETED
+    assert OUTSIDE_ROUTE not in kinds(res) and res.results["scores"]["RC"] == 100.0
 
 
 def _table(ids, xy, speed, lane, s, role, kind=None) -> ActorTable:
