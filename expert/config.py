@@ -45,6 +45,39 @@ class AheadThresholds:
 
 
 @dataclass(frozen=True)
+class YieldThresholds:
+    """Yielding to an emergency vehicle from behind (ours: the paper's expert has no such
+    manoeuvre; expert.yield_ev). SI units.
+
+    An emergency vehicle (actor role 2) behind the ego in its lane (centre within the lane's
+    half width of the ego's axis, heading within 45 degrees) is yielded to when its bumper gap
+    is below `near_m`, or below `detect_m` while it closes in faster than `closing_mps` and
+    would reach the ego within `reach_s`. The ego then moves onto a same-direction lane beside
+    its route's lane (right first, then left) if that lane has `parallel_m` m of lane beside
+    the route ahead beyond the change, and is free: every vehicle on it at least `gap_m` m plus
+    `gap_time_s` x the closing speed (bumper to bumper) ahead of / behind the ego, and the
+    collision forecast along the new path (at least `check_kmh`) sees nothing. The change takes
+    `change_s` x the ego's speed of route length, at least `change_min_m`. Once the vehicle's
+    rear is `passed_m` m ahead of the ego's front (or it is gone), the ego changes back under
+    the same checks; it also changes back when the lane beside ends within `end_margin_m` m
+    beyond a change.
+    """
+
+    near_m: float = 20.0
+    detect_m: float = 60.0
+    closing_mps: float = 0.5
+    reach_s: float = 8.0
+    parallel_m: float = 40.0
+    gap_m: float = 6.0
+    gap_time_s: float = 2.0
+    check_kmh: float = 10.0
+    change_s: float = 2.5
+    change_min_m: float = 15.0
+    passed_m: float = 5.0
+    end_margin_m: float = 10.0
+
+
+@dataclass(frozen=True)
 class PIDGains:
     kp: float
     ki: float
@@ -95,3 +128,4 @@ class ExpertConfig:
     lon: PIDGains = PIDGains(0.3, 0.05, 0.0, 20)
     lat: PIDGains = PIDGains(0.8, 0.3, 0.0, 10)
     ahead: AheadThresholds = AheadThresholds()
+    yield_ev: YieldThresholds = YieldThresholds()  # ours: yielding to an emergency vehicle

@@ -33,6 +33,7 @@ from expert.formulas import collision_horizon_frames, first_waypoint_distance_m,
 from expert.hazards import SafetyBox, SignalHazards
 from expert.pid import PID
 from expert.route_view import RouteView, next_junction, target_point, to_ego, with_lead_in
+from expert.yield_ev import EmergencyYield, Plan
 from sim.actors import ActorTable
 from sim.collisions import static_id
 from sim.ego import EgoConfig
@@ -70,8 +71,12 @@ class Expert:
 
     def reset(self, route: Route) -> None:
         route = with_lead_in(route, self.cfg.lead_in_m)
-        self.view = RouteView(route)
-        self.static_clearance = self.statics.clearance(route.points)  # per route point, m
+        self.route_view = RouteView(route)
+        self.view = self.route_view  # the path driven: the route, or an offset of it
+        self.route_clearance = self.statics.clearance(route.points)  # per route point, m
+        self.static_clearance = self.route_clearance  # the same for the path driven
+        self.yielder = EmergencyYield(self.cfg.yield_ev, self.map.lanes, route, self.route_view.s)
+        self.last_target_kmh = 0.0
         self.in_junction = self.map.lanes.junction[route.lanes] >= 0  # per route point
         self.lon = PID(self.cfg.lon)
         self.lat = PID(self.cfg.lat)
@@ -90,6 +95,7 @@ class Expert:
         accel, yaw_rate = self._motion(table)
         kmh = e.speed * 3.6
         half_len = self.ego_cfg.length_m / 2
+        self._yield(world, table, accel, yaw_rate, half_len)
         # lights and stop signs
         box = SafetyBox.ahead_of(e.xy, e.heading, half_len, self.ego_cfg.width_m,
                                  safety_distance_m(kmh, cfg))
@@ -140,6 +146,7 @@ class Expert:
                           collision_actor_id=hit[1])
         final, target_kmh = decide(cot, cfg)
         cot = replace(cot, final_decision=final, target_speed_kmh=target_kmh)
+        self.last_target_kmh = target_kmh
         # control: the first waypoint steers, the target speed drives
         wx, wy = plan[0][0]
         control = pid_control(self.lon, self.lat, target_kmh, kmh, math.atan2(wy, wx),
@@ -147,6 +154,49 @@ class Expert:
         return control, cot
 
     # ---- parts ------------------------------------------------------------------------------
+    def _yield(self, world, table: ActorTable, accel: np.ndarray, yaw_rate: np.ndarray,
+               half_len: float) -> None:
+        """Yield to an emergency vehicle (expert.yield_ev): take the first plan it proposes
+        whose target lane is free and whose path the collision forecast sees clear (at the
+        last target speed, at least `check_kmh`); back on the route once the change back is
+        driven."""
+        y, v, e = self.yielder, self.view, world.ego
+        if y.side == 0 and v is not self.route_view and v.i >= y.change_end:
+            self._drive_on(self.route_view, self.route_clearance)
+            v = self.view
+        lane = world.ego_lane if world.ego_lane >= 0 else int(v.route.lanes[v.i])
+        half_w = float(self.map.lanes.width[lane]) / 2
+        plans = y.proposals(table, v, half_w, half_len)
+        if not plans:
+            return
+        # the route's lateral position in the ego frame (m, right positive) at the ego
+        route_y = float(to_ego(y.route.points[v.i: v.i + 1], e.xy, e.heading)[0, 1])
+        for plan in plans:
+            if not y.lane_free(table, plan.lateral_m + route_y, half_w, half_len):
+                continue
+            if self._path_clear(world, table, accel, yaw_rate, plan):
+                y.commit(plan)
+                return
+
+    def _path_clear(self, world, table: ActorTable, accel: np.ndarray, yaw_rate: np.ndarray,
+                    plan: Plan) -> bool:
+        """Whether the collision forecast along `plan`'s path sees nothing; if so the ego
+        drives it from now on (the dangerous-agent streaks are left as they were)."""
+        before = (self.view, self.static_clearance, self.streak)
+        self._drive_on(RouteView(plan.route), self.statics.clearance(plan.route.points))
+        hit = self._forecast(world, table, accel, yaw_rate,
+                             max(self.last_target_kmh, self.cfg.yield_ev.check_kmh))
+        self.streak = before[2]
+        if hit is not None:
+            self.view, self.static_clearance = before[0], before[1]
+        return hit is None
+
+    def _drive_on(self, view: RouteView, clearance: np.ndarray) -> None:
+        """Follow `view` (the route or an offset of it, same point indices) from the ego's
+        current route point on; `clearance` (M,) m is its prop clearance per point."""
+        view.i = self.view.i
+        self.view, self.static_clearance = view, clearance
+
     def _route_lanes(self, ahead_m: float) -> np.ndarray:
         lanes = self.view.route.lanes[self.view.span(ahead_m)]
         _, first = np.unique(lanes, return_index=True)
