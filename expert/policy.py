@@ -183,7 +183,10 @@ class Expert:
         """Whether the collision forecast along `plan`'s path sees nothing; if so the ego
         drives it from now on (the dangerous-agent streaks are left as they were)."""
         before = (self.view, self.static_clearance, self.streak)
-        self._drive_on(RouteView(plan.route), self.statics.clearance(plan.route.points))
+        # a lower bound of the shifted points' prop clearance (triangle inequality), so that
+        # `_props_in_reach` errs towards rolling props out, at no cost
+        shift = np.hypot(*(plan.route.points - self.route_view.route.points).T)
+        self._drive_on(RouteView(plan.route), np.maximum(self.route_clearance - shift, 0.0))
         hit = self._forecast(world, table, accel, yaw_rate,
                              max(self.last_target_kmh, self.cfg.yield_ev.check_kmh))
         self.streak = before[2]
