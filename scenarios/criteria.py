@@ -26,12 +26,13 @@ The rules (REFERENCE.md section 4; names of the kinds are the leaderboard's):
 - outside_route_lanes: distance driven (m) while the ego's centre is farther from the dense
   route than the route lane's half width plus `off_route_margin_m` and it is not on a parallel
   lane of the route (a same-direction driving lane beside the route's lane at the nearest route
-  point, `LaneTable.left` / `right` chains, with its centre within that lane's half width plus
-  the margin): as CARLA's OutsideRouteLanesTest, which only counts driving outside the driving
-  lanes or against their direction, so that a lane change to let an emergency vehicle pass
-  (YieldToEmergencyVehicle) is no infraction. Reported once at the end as `value` = percentage
-  of the route length (the multiplier is 1 - value / 100). Not counted while a scenario's
-  `suspends_off_route` is true (see `ScenarioLike`).
+  point or up to 5 points before or after it, `LaneTable.left` / `right` chains, with its
+  centre within that lane's half width plus the margin): as CARLA's OutsideRouteLanesTest,
+  which only counts driving outside the driving lanes or against their direction, so that a
+  lane change to let an emergency vehicle pass (YieldToEmergencyVehicle) is no infraction.
+  Reported once at the end as `value` = percentage of the route length (the multiplier is
+  1 - value / 100). Not counted while a scenario's `suspends_off_route` is true (see
+  `ScenarioLike`).
 - min_speed_infractions (the leaderboard's MinimumSpeedRouteTest, 4 checkpoints): each tick
   with any background traffic (non-ego vehicles and bicycles of role 0 or 3, i.e. what
   `World` keeps around the ego, as CARLA's background activity does; standing ones count,
@@ -321,6 +322,7 @@ class StopSignCriterion(Criterion):
 
 
 PARALLEL_LANES = 4  # lanes walked on each side of the route's lane for a parallel lane
+ROUTE_LANES_NEAR = 5  # route points on each side of the nearest one whose lanes count
 
 
 def on_parallel_lane(lanes, route_lane: int, lane: int, d_m: float, margin_m: float) -> bool:
@@ -375,9 +377,14 @@ class RouteProgress(Criterion):
         self.dist_m = float(d[j])
         self.near = lo + j
         margin = self.cfg.off_route_margin_m
-        self.on_route = self.dist_m <= self.half_width[lo + j] + margin or on_parallel_lane(
-            self.lanes, int(self.route_lanes[lo + j]), int(world.ego_lane),
-            float(getattr(world, "ego_d", 0.0)), margin)
+        # the route's lanes around the nearest point: the ego beside the route may be on a
+        # lane segment next to the route's previous or next one
+        lanes = np.unique(self.route_lanes[max(lo + j - ROUTE_LANES_NEAR, 0):
+                                           lo + j + ROUTE_LANES_NEAR + 1])
+        ego_d = float(getattr(world, "ego_d", 0.0))
+        self.on_route = self.dist_m <= self.half_width[lo + j] + margin or any(
+            on_parallel_lane(self.lanes, int(k), int(world.ego_lane), ego_d, margin)
+            for k in lanes)
         if self.on_route:
             self.i = max(self.i, lo + j)  # progress only counts on the route
 

@@ -182,11 +182,20 @@ def test_a_parallel_lane_is_on_the_route():
     cfg = config("highway")
     world = make_world(cfg)
     lt = world.map.lanes
+
+    def straight_on(i: int) -> int:  # the successor outside junctions, -1 when none
+        nxt = int(lt.successors[i, 0])
+        return nxt if nxt >= 0 and lt.junction[nxt] < 0 else -1
+
+    # a lane with a lane on its right, both running on into a next segment (the route crosses
+    # from one lane segment to the next beside the lane the driver keeps to)
     lane = next(i for i in range(len(lt)) if lt.junction[i] < 0 and lt.right[i] >= 0
-                and lt.length[i] > 400)
+                and straight_on(i) >= 0 and straight_on(int(lt.right[i])) >= 0)
+    right = int(lt.right[lane])
     planner = planner_for(world.map)
-    route = planner.plan_lanes((lane, 100.0), (lane, 350.0))
-    beside = planner.plan_lanes((int(lt.right[lane]), 100.0), (int(lt.right[lane]), 360.0))
+    start = float(lt.length[lane]) - 150.0
+    route = planner.plan_lanes((lane, start), (straight_on(lane), 100.0))
+    beside = planner.plan_lanes((right, start), (straight_on(right), 110.0))
     res = run_route(cfg, route, OtherRouteDriver(beside), 0, world=world, max_s=60.0)
     assert res.termination == COMPLETED
     assert OUTSIDE_ROUTE not in kinds(res) and res.results["scores"]["RC"] == 100.0
