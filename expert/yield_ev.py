@@ -99,7 +99,7 @@ class EmergencyYield:
 
     # ---- what the expert asks each step ----------------------------------------------------
     def proposals(self, table: ActorTable, view: RouteView, lane_half_width_m: float,
-                ego_half_length_m: float) -> list[Plan]:
+                  ego_half_length_m: float) -> list[Plan]:
         """Candidate plans this step, in order of preference (empty: keep the current path).
         Out of the lane when an emergency vehicle closes in from behind; back once it passed
         (or is gone) or the lane beside ends. The caller checks them (`lane_free` and its
