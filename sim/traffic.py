@@ -20,7 +20,8 @@ and carries the next `K` lanes it will drive (`path`). Per step, for all actors 
 - speed: the Intelligent Driver Model towards the leader or the hold point, with desired speed
   capped by the speed limit, the lane's curvature and, ahead of time, the next lane's limit;
 - lane changes on multi-lane roads when a slower leader blocks and the target gaps are safe,
-  and forced ones off merge lanes that end; the actor slides across at `lat_speed_mps`.
+  and forced ones off merge lanes that end; the actor slides across at `lat_speed_mps` (at most
+  `lat_per_forward` x its speed: a standing car does not slide).
 Python loops run only over the few actors that cross into a new lane or ask for a junction.
 
 Two rules copy the leaderboard's Background Activity (BA, scenario_runner's
@@ -80,7 +81,9 @@ class TrafficConfig:
     request_min_m: float = 12.0
     yield_time_s: float = 6.0  # lower-ranked movements wait for traffic this close in time
     patience_s: float = 10.0  # after waiting this long at its line a vehicle goes first
-    lat_speed_mps: float = 1.0  # lateral speed while changing lanes
+    lat_speed_mps: float = 1.0  # lateral speed while changing lanes, at most
+    lat_per_forward: float = 1.0  # lateral m per forward m at most: below 1 m/s the slide
+    # slows with the speed, and a standing car does not slide (a change pauses in a queue)
     lane_change_every_s: float = 4.0
     truck_share: float = 0.08
     max_speed_mps: float = 90 / 3.6  # the Background Activity's cap (module docstring)
@@ -531,7 +534,7 @@ class Traffic:
         self.v = v_new
         # ---- lateral slide of lane changes ----
         if self.n_sliding:
-            step = cfg.lat_speed_mps * dt
+            step = self._lat_speed() * dt
             self.d = np.where(np.abs(self.d) <= step, 0.0, self.d - np.sign(self.d) * step)
             self.lc_from = np.where(self.d == 0.0, -1, self.lc_from)
             self.n_sliding = int(np.count_nonzero(self.d))
@@ -683,6 +686,10 @@ class Traffic:
                 self.n_sliding += 1
         self._refresh_lanes()
 
+    def _lat_speed(self) -> np.ndarray:
+        """(T,) m/s lateral speed of a lane change at the current speeds."""
+        return np.minimum(self.cfg.lat_speed_mps, self.cfg.lat_per_forward * self.v)
+
     def _update_pose(self) -> None:
         """Positions and headings from (lane, s, d); cyclists on car lanes keep to the kerb.
         Positions are kept as complex x + iy (`z`), `xy` is a (T, 2) float view of it."""
@@ -695,7 +702,7 @@ class Traffic:
         if d is not None:
             z = z + d * 1j * np.conj(uc)  # the right-hand normal of heading h is i * exp(ih)
         if self.n_sliding:
-            slide = np.where(self.d != 0.0, -np.sign(self.d) * self.cfg.lat_speed_mps, 0.0)
+            slide = -np.sign(self.d) * self._lat_speed()
             uc = uc * np.exp(-1j * np.arctan2(slide, np.maximum(self.v, 1.0)))
         self.z = z
         self.unit_conj = uc

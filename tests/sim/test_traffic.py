@@ -3,6 +3,8 @@ turns, density upkeep, cyclists and yellow-light decisions. Small scenes, a few 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -384,3 +386,32 @@ def test_standing_car_waits_only_for_someone_close_beside(urban: World, lateral_
     w.script_crossing(ActorKind.PEDESTRIAN, spot, spot + side, 1.0, delay_s=1e3)
     _run(w, 100)
     assert (float(tr.s[row(tr, a)]) - s0 > 2.0) is moves
+
+
+def test_a_lane_change_pauses_while_the_car_stands() -> None:
+    """A car standing in a queue mid lane change keeps its lateral offset and faces along its
+    lane (it used to slide on sideways, turned 45 degrees); driving again, it slides on at
+    `lat_speed_mps`, turned into the slide."""
+    w = quiet_world("highway")
+    clear(w)
+    tr, lt = w.traffic, w.map.lanes
+    lane = int(np.flatnonzero((lt.kind == LaneKind.DRIVING) & (lt.junction < 0) & (lt.right >= 0)
+                              & (lt.length > 200.0))[0])
+    lead = place(tr, [lane], 60.0, 0.0)
+    a = tr.place([lane], 60.0 - 4.6 - 1.0, 0.0, d=1.75)  # 1 m behind: it must stand
+
+    def heading_off_lane() -> float:
+        r = row(tr, a)
+        lane_h = lt.pose(tr.lane[r: r + 1], tr.s[r: r + 1])[1][0]
+        return abs((float(tr.heading[r] - lane_h) + math.pi) % (2 * math.pi) - math.pi)
+
+    for _ in range(40):
+        tr.override(lead, v=0.0)
+        w.step(0.0, 0.0, 1.0)
+    assert tr.v[row(tr, a)] == 0.0 and tr.d[row(tr, a)] == 1.75 and heading_off_lane() < 1e-9
+    tr.remove(np.array([lead]))
+    for _ in range(10):
+        tr.override(a, v=10.0)
+        w.step(0.0, 0.0, 1.0)
+    assert tr.d[row(tr, a)] == pytest.approx(1.75 - 10 * tr.cfg.lat_speed_mps * w.dt)
+    assert heading_off_lane() == pytest.approx(math.atan2(tr.cfg.lat_speed_mps, 10.0), abs=0.02)
