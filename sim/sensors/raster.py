@@ -479,13 +479,15 @@ def _shifted(M: np.ndarray, x0: np.ndarray, y0: np.ndarray) -> np.ndarray:
 
 
 def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
-                covered: np.ndarray, rgb: np.ndarray, sem: np.ndarray | None) -> list[list[int]]:
+                covered: np.ndarray, gain: float, rgb: np.ndarray,
+                sem: np.ndarray | None) -> None:
     """Paint the sky image `sky` (H, W, 3) into the sky rows of rgb (H, W, 3) and map the
-    ground texture into its ground rows (and its classes into sem (H, W) when given) through
-    g_img (3, 3) (image px -> world ground m), except on the tiles `covered` (b c,) bool
-    (`_SpecConst.tile_box`) that faces will paint over: each band of tile rows is done as runs
-    of free tiles, and runs repeating the band above extend its blocks downwards. Returns the
-    blocks done: [level, first row, end row, first column, end column] each."""
+    ground texture into its ground rows, times `gain` (the ground's light), (and its classes
+    into sem (H, W) when given) through g_img (3, 3) (image px -> world ground m), except on
+    the tiles `covered` (b c,) bool (`_SpecConst.tile_box`) that faces will paint over: each
+    band of tile rows is done as runs of free tiles, and runs repeating the band above extend
+    its blocks downwards. A ground block is warped (4 channels) into a scratch image, then
+    converted to RGB in place."""
     nb, nc = len(sc.bands), len(sc.col_edges) - 1
     free = np.zeros((nb, nc + 2), np.int8)
     free[:, 1:-1] = ~covered.reshape(nb, nc)
@@ -511,16 +513,20 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
     m_rgb = _shifted(to_tex[np.maximum(at[:, 0], 0)], at[:, 3], at[:, 1])  # (sky: unused)
     if sem is not None:
         m_sem = _shifted(to_tex[np.zeros(len(at), np.int64)], at[:, 3], at[:, 1])
+    scratch = np.empty((*rgb.shape[:2], 4), np.uint8)
     for i, (level, r0, r1, x0, x1) in enumerate(blocks):
         if level == SKY_LEVEL:
             rgb[r0:r1, x0:x1] = sky[r0:r1, x0:x1]
             continue
-        cv2.warpPerspective(tex.rgb[level], m_rgb[i], (x1 - x0, r1 - r0), dst=rgb[r0:r1, x0:x1],
-                            **_WARP_LINEAR)
+        out = rgb[r0:r1, x0:x1]
+        cv2.warpPerspective(tex.rgba[level], m_rgb[i], (x1 - x0, r1 - r0),
+                            dst=scratch[r0:r1, x0:x1], **_WARP_LINEAR)
+        cv2.cvtColor(scratch[r0:r1, x0:x1], cv2.COLOR_RGBA2RGB, dst=out)
+        if gain != 1.0:
+            cv2.convertScaleAbs(out, dst=out, alpha=gain)
         if sem is not None:
             cv2.warpPerspective(tex.semantic, m_sem[i], (x1 - x0, r1 - r0),
                                 dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
-    return blocks
 
 
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
@@ -562,18 +568,15 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
     g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
-    blocks = _background(scene.static.texture, sc, g_img, sky, occ.inside(sc.tile_box).any(1),
-                         rgb, sem)
-    g = rgb[sc.row_ground:]
     gain = look.ambient * (1.0 - look.road_darkening)
+    _background(scene.static.texture, sc, g_img, sky, occ.inside(sc.tile_box).any(1),
+                1.0 if look.night else gain, rgb, sem)
+    g = rgb[sc.row_ground:]
     if look.night:  # the ego's headlight beams on the ground
         lit = g.astype(np.float32)
         lit *= gain + (1.0 - gain) * 0.85 * _beam(spec, sc)
         np.minimum(lit, 255.0, out=lit)
         g[:] = lit.astype(np.uint8)
-    elif gain != 1.0:  # on the ground blocks only: faces cover the other tiles
-        for _, r0, r1, x0, x1 in (b for b in blocks if b[0] != SKY_LEVEL):
-            cv2.convertScaleAbs(rgb[r0:r1, x0:x1], dst=rgb[r0:r1, x0:x1], alpha=gain)
     if sheen:  # the wet road mirrors the horizon sky, more at grazing angles
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
         a *= np.isin(sem[sc.row_ground:], ROAD_CLASSES)[..., None]

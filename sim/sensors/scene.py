@@ -418,10 +418,12 @@ class GroundPolygons:
 
 @dataclass(frozen=True)
 class GroundTexture:
-    """The ground rasterised from above: rgb levels (full, 1/4 res) (h, w, 3) uint8, semantic
-    (h, w) uint8, px_per_m of level 0 and the world origin (2,) m of pixel (0, 0)."""
+    """The ground rasterised from above: rgba levels (full, 1/4 res) (h, w, 4) uint8, RGB and
+    an opaque alpha (OpenCV warps 4-channel images about a quarter faster than 3-channel
+    ones), semantic (h, w) uint8, px_per_m of level 0 and the world origin (2,) m of pixel
+    (0, 0)."""
 
-    rgb: tuple[np.ndarray, np.ndarray]
+    rgba: tuple[np.ndarray, np.ndarray]
     semantic: np.ndarray
     px_per_m: float
     origin: np.ndarray
@@ -488,7 +490,8 @@ def ground_texture(m: Map, ground: GroundPolygons, max_px: float = 24e6) -> Grou
         cv2.fillPoly(rgb, [p], tuple(int(c) for c in ground.rgb[j]), cv2.LINE_AA, shift=4)
         cv2.fillPoly(sem, [p], int(ground.cls[j]), cv2.LINE_8, shift=4)
     low = cv2.resize(rgb, (max(w // 4, 1), max(h // 4, 1)), interpolation=cv2.INTER_AREA)
-    return GroundTexture((rgb, low), sem, s, lo)
+    rgba = (cv2.cvtColor(rgb, cv2.COLOR_RGB2RGBA), cv2.cvtColor(low, cv2.COLOR_RGB2RGBA))
+    return GroundTexture(rgba, sem, s, lo)
 
 
 def static_faces(m: Map) -> tuple[FaceSet, FaceSet, Groups]:

@@ -317,12 +317,12 @@ def test_tiles_under_the_largest_faces_are_skipped_exactly(world, monkeypatch) -
     background = raster._background
     skipped: list[int] = []
 
-    def counted(tex, sc, g_img, sky, covered, rgb, sem):
+    def counted(tex, sc, g_img, sky, covered, gain, rgb, sem):
         skipped.append(int(covered.sum()))
-        return background(tex, sc, g_img, sky, covered, rgb, sem)
+        return background(tex, sc, g_img, sky, covered, gain, rgb, sem)
 
-    def every_tile(tex, sc, g_img, sky, covered, rgb, sem):
-        return background(tex, sc, g_img, sky, np.zeros_like(covered), rgb, sem)
+    def every_tile(tex, sc, g_img, sky, covered, gain, rgb, sem):
+        return background(tex, sc, g_img, sky, np.zeros_like(covered), gain, rgb, sem)
 
     for spec in rig(352, 192):
         monkeypatch.setattr(raster, "_background", counted)
@@ -341,7 +341,7 @@ def test_ground_texture_border_is_terrain(world) -> None:
     outermost texels are terrain (the texture's margin)."""
     tex = Scene.build(world.map, world.ego.xy, world.ego.heading, world.ego_table(),
                       world.signals.state(world.t)).static.texture
-    for img, v in [(lvl, np.array(GROUND_RGB["terrain"])) for lvl in tex.rgb] + [
+    for img, v in [(lvl, np.array([*GROUND_RGB["terrain"], 255])) for lvl in tex.rgba] + [
             (tex.semantic, np.array(SemanticClass.TERRAIN))]:
         border = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
         assert (border == v).all()
