@@ -180,19 +180,41 @@ def _sky(spec: CameraSpec, look: Look, row_horizon: int) -> np.ndarray:
 
 
 # ---- clipping -----------------------------------------------------------------------------
-def clip_polygon(poly: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """Sutherland-Hodgman against one plane: keep the part of a convex polygon `poly` (k, D)
-    whose signed plane distances `dist` (k,) are >= 0. Returns (m, D), m may be 0."""
+Polygon = list[list[float]]  # k vertices of D coordinates each
+
+
+def _clip(poly: Polygon, dist: list[float]) -> Polygon:
+    """Sutherland-Hodgman against one plane on a vertex list: keep the part of the convex
+    polygon `poly` whose signed plane distances `dist` (one per vertex) are >= 0. Plain floats:
+    a polygon has a handful of vertices, too few for numpy's per-call cost to pay."""
     out = []
     k = len(poly)
     for i in range(k):
-        j = (i + 1) % k
+        j = i + 1 if i + 1 < k else 0
         a, b = dist[i], dist[j]
         if a >= 0:
             out.append(poly[i])
         if (a >= 0) != (b >= 0):
-            out.append(poly[i] + (poly[j] - poly[i]) * (a / (a - b)))
-    return np.array(out).reshape(-1, poly.shape[1])
+            s = a / (a - b)
+            out.append([p + (q - p) * s for p, q in zip(poly[i], poly[j], strict=True)])
+    return out
+
+
+def _clip_rect(poly: Polygon, lo: list[float], hi: list[float]) -> Polygon:
+    """`clip_rect` on a vertex list."""
+    for ax in (0, 1):
+        if not poly:
+            break
+        poly = _clip(poly, [v[ax] - lo[ax] for v in poly])
+        if poly:
+            poly = _clip(poly, [hi[ax] - v[ax] for v in poly])
+    return poly
+
+
+def clip_polygon(poly: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman against one plane: keep the part of a convex polygon `poly` (k, D)
+    whose signed plane distances `dist` (k,) are >= 0. Returns (m, D), m may be 0."""
+    return np.array(_clip(poly.tolist(), dist.tolist()), float).reshape(-1, poly.shape[1])
 
 
 def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
@@ -202,13 +224,8 @@ def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
 
 def clip_rect(poly_px: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Clip a convex polygon of pixels (k, D >= 2) to lo <= (u, v) <= hi."""
-    for ax in (0, 1):
-        if len(poly_px) == 0:
-            break
-        poly_px = clip_polygon(poly_px, poly_px[:, ax] - lo[ax])
-        if len(poly_px):
-            poly_px = clip_polygon(poly_px, hi[ax] - poly_px[:, ax])
-    return poly_px
+    out = _clip_rect(poly_px.tolist(), lo.tolist(), hi.tolist())
+    return np.array(out, float).reshape(-1, poly_px.shape[1])
 
 
 # ---- the rasteriser -----------------------------------------------------------------------
@@ -299,17 +316,20 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
     fix = float(1 << SHIFT)
     nv = fs.nverts[idx].astype(np.int64)
     clipped: dict[int, np.ndarray] = {}
-    lo = np.array([W / 2 - GUARD, H / 2 - GUARD])
-    hi = np.array([W / 2 + GUARD, H / 2 + GUARD])
+    lo, hi = [W / 2 - GUARD, H / 2 - GUARD], [W / 2 + GUARD, H / 2 + GUARD]
+    fx, fy, cx, cy = K[[0, 1, 0, 1], [0, 1, 2, 2]].tolist()
     for i in np.flatnonzero(bad).tolist():
-        p = clip_near(c[:, : nv[i], ok[i]].T)
+        p = c[:, : nv[i], ok[i]]
+        p = _clip(p.T.tolist(), (p[2] - NEAR_M).tolist())
         if len(p) >= 3:
-            depth[i] = p[:, 2].mean()
-            p = clip_rect(np.stack([K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2],
-                                    K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]], -1), lo, hi)
+            depth[i] = np.mean([v[2] for v in p])
+            p = _clip_rect([[fx * x / z + cx, fy * y / z + cy] for x, y, z in p], lo, hi)
         if len(p) >= 3:
-            box[:, i] = p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()
-        clipped[i] = p[:, :2] * fix + 0.5
+            us, vs = [v[0] for v in p], [v[1] for v in p]
+            box[:, i] = min(us), max(us), min(vs), max(vs)
+            clipped[i] = np.array(p) * fix + 0.5
+        else:
+            clipped[i] = np.zeros((0, 2))
     P = max([k] + [len(q) for q in clipped.values()])
     pts = np.empty((len(idx), P, 2), np.int32)
     pts[:, :k] = (uv.take(ok, 2) * fix + 0.5).T

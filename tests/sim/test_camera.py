@@ -16,6 +16,7 @@ from sim.sensors.raster import (
     SKY_DEPTH_M,
     ProjectedFaces,
     clip_near,
+    clip_rect,
     hidden_faces,
     painted_faces,
     render_camera,
@@ -345,3 +346,14 @@ def test_ground_texture_border_is_terrain(world) -> None:
             (tex.semantic, np.array(SemanticClass.TERRAIN))]:
         border = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
         assert (border == v).all()
+
+
+def test_clip_rect_keeps_the_part_inside() -> None:
+    """A square half outside the image's left and top edges keeps its inside quarter; one
+    wholly outside vanishes."""
+    sq = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
+    out = clip_rect(sq, np.array([0.0, 0.0]), np.array([100.0, 100.0]))
+    assert out.shape == (4, 2) and out.min() == 0.0 and out.max() == 5.0
+    area = 0.5 * abs(np.cross(out, np.roll(out, -1, 0)).sum())
+    assert area == 25.0
+    assert len(clip_rect(sq - 50.0, np.array([0.0, 0.0]), np.array([100.0, 100.0]))) == 0
