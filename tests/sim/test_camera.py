@@ -354,6 +354,7 @@ def test_clip_rect_keeps_the_part_inside() -> None:
     sq = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
     out = clip_rect(sq, np.array([0.0, 0.0]), np.array([100.0, 100.0]))
     assert out.shape == (4, 2) and out.min() == 0.0 and out.max() == 5.0
-    area = 0.5 * abs(np.cross(out, np.roll(out, -1, 0)).sum())
+    nxt = np.roll(out, -1, 0)
+    area = 0.5 * abs((out[:, 0] * nxt[:, 1] - out[:, 1] * nxt[:, 0]).sum())
     assert area == 25.0
     assert len(clip_rect(sq - 50.0, np.array([0.0, 0.0]), np.array([100.0, 100.0]))) == 0
