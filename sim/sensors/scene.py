@@ -11,6 +11,7 @@ World frame: x, y as highway-env (y down on the top-down picture), z up, metres.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -143,16 +144,30 @@ class Groups:
         sph = np.concatenate([(lo + hi) / 2, np.linalg.norm(hi - lo, axis=1)[:, None] / 2], 1)
         return Groups(self.xy, self.yaw, self.half, sph)
 
+    @functools.cached_property
+    def axes(self) -> np.ndarray:
+        """(2, G) cos and sin of the yaws (computed once: every camera of a frame uses them)."""
+        return np.stack([np.cos(self.yaw), np.sin(self.yaw)])
+
+    def local(self, p: np.ndarray, sel: np.ndarray | None = None) -> np.ndarray:
+        """(2, G) the point p (2,) m in each footprint's frame (rows: along, across m); with
+        `sel` (n,) group indices, in those footprints' frames only ((2, n))."""
+        xy, (c, s) = (self.xy, self.axes) if sel is None else (self.xy[sel], self.axes[:, sel])
+        d = p[None, :2] - xy
+        dx, dy = d[:, 0], d[:, 1]
+        return np.stack([dx * c + dy * s, dy * c - dx * s])
+
     def distance(self, p: np.ndarray, sel: np.ndarray | None = None) -> np.ndarray:
         """Ground distance (G,) m from the point p (2,) to each footprint (0 inside); with
         `sel` (n,) group indices, to those footprints only ((n,))."""
-        xy, yaw, half = (self.xy, self.yaw, self.half) if sel is None else (
-            self.xy[sel], self.yaw[sel], self.half[sel])
-        d = p[None, :2] - xy
-        c, s = np.cos(yaw), np.sin(yaw)
-        a = np.abs(d[:, 0] * c + d[:, 1] * s) - half[:, 0]
-        b = np.abs(-d[:, 0] * s + d[:, 1] * c) - half[:, 1]
-        return np.hypot(np.maximum(a, 0.0), np.maximum(b, 0.0))
+        return footprint_distance(self.local(p, sel), self.half if sel is None else self.half[sel])
+
+
+def footprint_distance(loc: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(n,) m: distance from points given in n footprints' frames, loc (2, n) m (along,
+    across), to those footprints of half extents half (n, 2) m (0 inside)."""
+    a, b = np.abs(loc) - half.T
+    return np.hypot(np.maximum(a, 0.0), np.maximum(b, 0.0))
 
 
 # ---- face builders (vectorised over N objects) --------------------------------------------
