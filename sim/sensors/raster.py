@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from sim.sensors.camera import CameraSpec
-from sim.sensors.scene import FaceSet, GroundTexture, Scene
+from sim.sensors.scene import FaceSet, GroundTexture, Scene, footprint_distance
 from sim.sensors.semantic import SemanticClass
 from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look
 from sim.sensors.weather import look as weather_look
@@ -130,7 +130,7 @@ _BEAM_CACHE: dict[CameraSpec, np.ndarray] = {}
 
 
 def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
-    """Headlight intensity 0..1 on the ground rows (rows row_ground.., W, 1) float32: a cone
+    """Headlight intensity 0..1 on the ground rows (rows row_ground.., W) float32: a cone
     ahead of the ego (ego frame x 2.5 .. ~45 m), fading with distance and at its edges."""
     hit = _BEAM_CACHE.get(spec)
     if hit is not None:
@@ -146,22 +146,22 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
     half = 1.0 + 0.35 * np.maximum(x, 0.0)
     b = np.exp(-np.maximum(x, 0.0) / 20.0) * np.clip((half - y) / (0.4 * half), 0.0, 1.0)
     b = np.where((x > 0) & sc.ground_mask[sc.row_ground:], b, 0.0)
-    hit = b.astype(np.float32)[..., None]
-    return _remember(_BEAM_CACHE, spec, hit)
+    return _remember(_BEAM_CACHE, spec, b.astype(np.float32))
 
 
 _SHEEN_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
 ROAD_CLASSES = (SemanticClass.ROAD, SemanticClass.ROADLINE)
+_ROAD_LUT = np.isin(np.arange(256), ROAD_CLASSES).astype(np.float32)  # class id -> 1 on roads
 
 
 def _sheen(spec: CameraSpec, sc: _SpecConst, far_m: float) -> np.ndarray:
-    """Wet-road reflection weight 0..1 on the ground rows (rows row_ground.., W, 1) float32: a
+    """Wet-road reflection weight 0..1 on the ground rows (rows row_ground.., W) float32: a
     Fresnel-like rise with ground distance, 0 at 4 m, 1 from far_m / 2 on."""
     hit = _SHEEN_CACHE.get((spec, far_m))
     if hit is None:
         d = sc.ground_depth[sc.row_ground:]
         a = np.clip((d - 4.0) / (0.5 * far_m - 4.0), 0.0, 1.0) * sc.ground_mask[sc.row_ground:]
-        hit = _remember(_SHEEN_CACHE, (spec, far_m), np.sqrt(a).astype(np.float32)[..., None])
+        hit = _remember(_SHEEN_CACHE, (spec, far_m), np.sqrt(a).astype(np.float32))
     return hit
 
 
@@ -435,22 +435,23 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
     group the ray crosses before the centre must be drawn after it (key above the big one's),
     one the ray meets beyond the centre before it (key below)."""
     key = np.full(len(groups), np.inf)
-    key[visible] = groups.distance(cam_xy, visible)
-    big = groups.half[visible].max(1) > BIG_M
+    o = groups.local(cam_xy, visible)  # (2, V): the camera in the footprints' frames
+    half = groups.half[visible]
+    key[visible] = footprint_distance(o, half)
+    big = half.max(1) > BIG_M
     B, Sg = visible[big], visible[~big]
     if len(B) == 0 or len(Sg) == 0:
         return key
     # the camera and the rays in each big footprint's frame: axis 0 along, 1 across it
-    c, s = np.cos(groups.yaw[B]), np.sin(groups.yaw[B])
-    o = cam_xy - groups.xy[B]  # (B, 2)
-    o = np.stack([o[:, 0] * c + o[:, 1] * s, o[:, 1] * c - o[:, 0] * s])[:, None]  # (2, 1, B)
+    c, s = groups.axes[:, B]
+    o = o[:, None, big]  # (2, 1, B)
     d = groups.xy[Sg] - cam_xy  # (S, 2) rays, t = 1 at the centres
     dx, dy = d[:, :1], d[:, 1:]
     d = np.stack([dx * c + dy * s, dy * c - dx * s])  # (2, S, B)
-    h = groups.half[B].T[:, None]  # (2, 1, B)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ta, tb = (-h - o) / d, (h - o) / d
+    h = half[big].T[:, None]  # (2, 1, B)
     par = d == 0  # parallel to a slab: inside it for every t or for none
+    den = np.where(par, 1.0, d)
+    ta, tb = (-h - o) / den, (h - o) / den
     inside = np.abs(o) <= h
     tmin = np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)).max(0)
     tmax = np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)).min(0)
@@ -592,17 +593,22 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     _background(scene.static.texture, sc, g_img, sky, occ.inside(sc.tile_box).any(1),
                 1.0 if look.night else gain, rgb, sem)
     g = rgb[sc.row_ground:]
+    # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
+    # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
     if look.night:  # the ego's headlight beams on the ground
         lit = g.astype(np.float32)
-        lit *= gain + (1.0 - gain) * 0.85 * _beam(spec, sc)
+        lit *= cv2.cvtColor(gain + (1.0 - gain) * 0.85 * _beam(spec, sc), cv2.COLOR_GRAY2RGB)
         np.minimum(lit, 255.0, out=lit)
-        g[:] = lit.astype(np.uint8)
-    if sheen:  # the wet road mirrors the horizon sky, more at grazing angles
+        np.copyto(g, lit, casting="unsafe")
+    if sheen:  # the wet road mirrors the horizon sky, more at grazing angles:
+        # lit + a (sky - lit), computed as lit - a (lit - sky) (the same float32 result)
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
-        a *= np.isin(sem[sc.row_ground:], ROAD_CLASSES)[..., None]
+        a *= cv2.LUT(sem[sc.row_ground:], _ROAD_LUT)
         lit = g.astype(np.float32)
-        lit += a * (np.asarray(look.sky_bottom_rgb, np.float32) - lit)
-        g[:] = lit.astype(np.uint8)
+        d = cv2.subtract(lit, (*np.asarray(look.sky_bottom_rgb, np.float32).tolist(), 0.0))
+        d *= cv2.cvtColor(a, cv2.COLOR_GRAY2RGB)
+        lit -= d
+        np.copyto(g, lit, casting="unsafe")
     h0, h1 = sc.haze_rows
     if h1 > h0:  # ground rows: the sky image there is the horizon colour
         cv2.blendLinear(rgb[h0:h1], sky[h0:h1], *sc.haze_weights, dst=rgb[h0:h1])

@@ -196,6 +196,7 @@ SKY_DISTANCE_M = 1000.0  # how far fog takes the sky (and anything farther) to b
 # light haze that the rasteriser's horizon haze already draws: no fog post pass (it would cost
 # a depth pass and a blend per camera for a few grey levels).
 HAZE_FOG_DENSITY = 3.0
+RAIN_STREAK_ADD = 89  # round(0.35 * 255): a rain streak adds white at 35 %
 
 RGB = tuple[float, float, float]
 
@@ -319,7 +320,7 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
     - fog: pixel = lerp(pixel, fog colour, fog_strength (1 - exp(-x / fog_distance_m))),
       x = max(min(depth, SKY_DISTANCE_M) - fog_start_m, 0) (the sky counts as 1 km away);
     - rain: thin light streaks drawn in one cv2.polylines batch at positions drawn from `rng`
-      (deterministic for a seeded generator; default seed 0), added at 35 %.
+      (deterministic for a seeded generator; default seed 0), added at 35 % (RAIN_STREAK_ADD).
     """
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"apply_look: rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
@@ -341,8 +342,8 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
         fog_w *= np.float32(-lk.fog_strength)
         fog_w += np.float32(lk.fog_strength)  # strength * (1 - exp(-x))
         if float(fog_w.max()) > 0.5 / 255:
-            fog_img = np.empty_like(out)
-            fog_img[:] = np.asarray(lk.fog_rgb, np.float32).round().astype(np.uint8)
+            fog_row = np.tile(np.asarray(lk.fog_rgb, np.float32).round().astype(np.uint8), w)
+            fog_img = np.broadcast_to(fog_row, (h, 3 * w)).reshape(h, w, 3)  # a (fast) copy
             out = cv2.blendLinear(out, fog_img, 1 - fog_w, fog_w)
 
     n = round(lk.rain_streaks_per_mpx * h * w / 1e6)
@@ -357,8 +358,9 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
         segs = np.stack([np.stack([x0, y0], 1), np.stack([x1, y1], 1)], 1).round()
         mask = np.zeros((h, w), np.uint8)
         cv2.polylines(mask, list(segs.astype(np.int32)), False, 255, 1, cv2.LINE_8)
-        streak = cv2.cvtColor(mask, cv2.COLOR_GRAY2RGB)
-        out = cv2.scaleAdd(streak, 0.35, out)
+        # on the streak pixels only: pixel + RAIN_STREAK_ADD (white at 35 %), saturated
+        out = out.copy() if out is rgb else out
+        cv2.add(out, (RAIN_STREAK_ADD,) * 3, dst=out, mask=mask)
     return out
 
 
