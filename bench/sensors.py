@@ -5,7 +5,8 @@ LiDAR (`scan_world`) and the top-down BEV (400x400). Medians over repetitions, o
 Prints one JSON object as its last line: cams6_704x384_ms, cams6_1600x900_ms, lidar_ms,
 bev_ms, plus context: scene_ms (the per-frame
 snapshot all cameras share), the six cameras with depth and semantics too, without
-anti-aliasing, and the fastest repetition. Configurations are timed interleaved.
+anti-aliasing, under the HardRainNoon and ClearNight presets (the weather light and post pass:
+datasets mix weathers), and the fastest repetition. Configurations are timed interleaved.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from sim.sensors.camera import rig
 from sim.sensors.lidar import LidarSpec, scan_world
 from sim.sensors.raster import render_camera
 from sim.sensors.scene import Scene
+from sim.sensors.weather import PRESETS, look
 from sim.standard import standard_world
 from sim.topdown import TopDownRenderer, View
 
@@ -59,6 +61,11 @@ def main() -> None:
         return lambda: [render_camera(scene, sp, depth=False, semantic=False, **kw)
                         for sp in specs]
 
+    def cams_in(name: str):  # RGB under a weather preset (its light, fog, rain), as datasets
+        lk = look(PRESETS[name])
+        return lambda: [render_camera(scene, sp, lk, rng=np.random.default_rng(0), depth=False,
+                                      semantic=False) for sp in small]
+
     td = TopDownRenderer(world.map)
     lidar = LidarSpec(channels=32)
     view = View(400, 400, 0.25, (float(world.ego.x), float(world.ego.y)))
@@ -70,6 +77,8 @@ def main() -> None:
         "scene_ms": lambda: Scene.from_world(world),
         "cams6_704x384_rgb_depth_sem_ms": lambda: [render_camera(scene, sp) for sp in small],
         "cams6_704x384_no_aa_ms": cams(small, antialias=False),
+        "cams6_704x384_hardrainnoon_ms": cams_in("HardRainNoon"),
+        "cams6_704x384_clearnight_ms": cams_in("ClearNight"),
     }, args.reps)
     out = {k: round(float(np.median(v)), 2) for k, v in t.items()}
     out["cams6_704x384_min_ms"] = round(float(np.min(t["cams6_704x384_ms"])), 2)
