@@ -358,3 +358,25 @@ def test_clip_rect_keeps_the_part_inside() -> None:
     area = 0.5 * abs((out[:, 0] * nxt[:, 1] - out[:, 1] * nxt[:, 0]).sum())
     assert area == 25.0
     assert len(clip_rect(sq - 50.0, np.array([0.0, 0.0]), np.array([100.0, 100.0]))) == 0
+
+
+def test_footprint_distance_matches_brute_force() -> None:
+    """Groups.distance (through the footprints' frames, Groups.local) equals the distance to
+    densely sampled footprint rectangles, 0 inside, with or without a selection."""
+    from sim.sensors.scene import Groups
+
+    rng = np.random.default_rng(0)
+    g = Groups(rng.normal(0, 10, (20, 2)), rng.uniform(-np.pi, np.pi, 20),
+               rng.uniform(0.2, 6.0, (20, 2)))
+    s = np.linspace(-1.0, 1.0, 401)
+    for p in rng.normal(0, 15, (10, 2)):
+        d = g.distance(p)
+        for i in range(len(g)):
+            c, sn = np.cos(g.yaw[i]), np.sin(g.yaw[i])
+            u, v = np.meshgrid(s * g.half[i, 0], s * g.half[i, 1])
+            pts = g.xy[i] + np.stack([u * c - v * sn, u * sn + v * c], -1).reshape(-1, 2)
+            loc = g.local(p, np.array([i]))[:, 0]
+            inside = (np.abs(loc) <= g.half[i]).all()
+            brute = 0.0 if inside else np.hypot(*(pts - p).T).min()
+            assert abs(d[i] - brute) < 0.05 * g.half[i].max() + 1e-9
+        assert np.array_equal(g.distance(p, np.array([3, 7])), d[[3, 7]])

@@ -165,3 +165,17 @@ def test_apply_look_rain_streaks_deterministic() -> None:
 def test_apply_look_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match="uint8"):
         apply_look(np.zeros((4, 4, 3), np.float32), None, look(Weather()))
+
+
+def test_rain_streaks_add_white_at_35_percent_on_their_pixels_only() -> None:
+    """A streak pixel becomes pixel + 0.35 * 255 (rounded, saturated), every other pixel keeps
+    its value, and the input image is left as it was."""
+    lk = look(Weather(precipitation=100.0, fog_density=0.0, sun_altitude_angle=45.0))
+    rgb = np.random.default_rng(0).integers(0, 256, (96, 160, 3), np.uint8)
+    before = rgb.copy()
+    out = apply_look(rgb, None, lk, np.random.default_rng(3))
+    assert np.array_equal(rgb, before) and out is not rgb
+    changed = (out != rgb).any(-1)
+    expect = np.minimum(rgb.astype(int) + round(0.35 * 255), 255)
+    assert changed.sum() > 50
+    assert np.array_equal(out[changed], expect[changed])
