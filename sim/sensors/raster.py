@@ -13,7 +13,9 @@ Per camera:
    is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
    distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient)
    above the horizon; both on the tiles left free only (runs of free tiles, one warp or copy
-   each); the ground's depth and the sky mask depend on the spec only and are cached;
+   each; the texture is RGBA, which OpenCV warps faster, and each block is converted to RGB
+   with the ground's light gain); the ground's depth and the sky mask depend on the spec only
+   and are cached;
 3. the faces not hidden are filled in painter's order with `cv2.fillConvexPoly`; depth
    (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids come
    from the same pass;
