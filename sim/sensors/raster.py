@@ -13,7 +13,9 @@ Per camera:
    is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
    distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient)
    above the horizon; both on the tiles left free only (runs of free tiles, one warp or copy
-   each); the ground's depth and the sky mask depend on the spec only and are cached;
+   each; the texture is RGBA, which OpenCV warps faster, and each block is converted to RGB
+   with the ground's light gain); the ground's depth and the sky mask depend on the spec only
+   and are cached;
 3. the faces not hidden are filled in painter's order with `cv2.fillConvexPoly`; depth
    (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids come
    from the same pass;
@@ -33,7 +35,7 @@ import cv2
 import numpy as np
 
 from sim.sensors.camera import CameraSpec
-from sim.sensors.scene import FaceSet, GroundTexture, Scene
+from sim.sensors.scene import FaceSet, GroundTexture, Scene, footprint_distance
 from sim.sensors.semantic import SemanticClass
 from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look
 from sim.sensors.weather import look as weather_look
@@ -130,7 +132,7 @@ _BEAM_CACHE: dict[CameraSpec, np.ndarray] = {}
 
 
 def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
-    """Headlight intensity 0..1 on the ground rows (rows row_ground.., W, 1) float32: a cone
+    """Headlight intensity 0..1 on the ground rows (rows row_ground.., W) float32: a cone
     ahead of the ego (ego frame x 2.5 .. ~45 m), fading with distance and at its edges."""
     hit = _BEAM_CACHE.get(spec)
     if hit is not None:
@@ -146,22 +148,22 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
     half = 1.0 + 0.35 * np.maximum(x, 0.0)
     b = np.exp(-np.maximum(x, 0.0) / 20.0) * np.clip((half - y) / (0.4 * half), 0.0, 1.0)
     b = np.where((x > 0) & sc.ground_mask[sc.row_ground:], b, 0.0)
-    hit = b.astype(np.float32)[..., None]
-    return _remember(_BEAM_CACHE, spec, hit)
+    return _remember(_BEAM_CACHE, spec, b.astype(np.float32))
 
 
 _SHEEN_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
 ROAD_CLASSES = (SemanticClass.ROAD, SemanticClass.ROADLINE)
+_ROAD_LUT = np.isin(np.arange(256), ROAD_CLASSES).astype(np.float32)  # class id -> 1 on roads
 
 
 def _sheen(spec: CameraSpec, sc: _SpecConst, far_m: float) -> np.ndarray:
-    """Wet-road reflection weight 0..1 on the ground rows (rows row_ground.., W, 1) float32: a
+    """Wet-road reflection weight 0..1 on the ground rows (rows row_ground.., W) float32: a
     Fresnel-like rise with ground distance, 0 at 4 m, 1 from far_m / 2 on."""
     hit = _SHEEN_CACHE.get((spec, far_m))
     if hit is None:
         d = sc.ground_depth[sc.row_ground:]
         a = np.clip((d - 4.0) / (0.5 * far_m - 4.0), 0.0, 1.0) * sc.ground_mask[sc.row_ground:]
-        hit = _remember(_SHEEN_CACHE, (spec, far_m), np.sqrt(a).astype(np.float32)[..., None])
+        hit = _remember(_SHEEN_CACHE, (spec, far_m), np.sqrt(a).astype(np.float32))
     return hit
 
 
@@ -180,19 +182,41 @@ def _sky(spec: CameraSpec, look: Look, row_horizon: int) -> np.ndarray:
 
 
 # ---- clipping -----------------------------------------------------------------------------
-def clip_polygon(poly: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """Sutherland-Hodgman against one plane: keep the part of a convex polygon `poly` (k, D)
-    whose signed plane distances `dist` (k,) are >= 0. Returns (m, D), m may be 0."""
+Polygon = list[list[float]]  # k vertices of D coordinates each
+
+
+def _clip(poly: Polygon, dist: list[float]) -> Polygon:
+    """Sutherland-Hodgman against one plane on a vertex list: keep the part of the convex
+    polygon `poly` whose signed plane distances `dist` (one per vertex) are >= 0. Plain floats:
+    a polygon has a handful of vertices, too few for numpy's per-call cost to pay."""
     out = []
     k = len(poly)
     for i in range(k):
-        j = (i + 1) % k
+        j = i + 1 if i + 1 < k else 0
         a, b = dist[i], dist[j]
         if a >= 0:
             out.append(poly[i])
         if (a >= 0) != (b >= 0):
-            out.append(poly[i] + (poly[j] - poly[i]) * (a / (a - b)))
-    return np.array(out).reshape(-1, poly.shape[1])
+            s = a / (a - b)
+            out.append([p + (q - p) * s for p, q in zip(poly[i], poly[j], strict=True)])
+    return out
+
+
+def _clip_rect(poly: Polygon, lo: list[float], hi: list[float]) -> Polygon:
+    """`clip_rect` on a vertex list."""
+    for ax in (0, 1):
+        if not poly:
+            break
+        poly = _clip(poly, [v[ax] - lo[ax] for v in poly])
+        if poly:
+            poly = _clip(poly, [hi[ax] - v[ax] for v in poly])
+    return poly
+
+
+def clip_polygon(poly: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman against one plane: keep the part of a convex polygon `poly` (k, D)
+    whose signed plane distances `dist` (k,) are >= 0. Returns (m, D), m may be 0."""
+    return np.array(_clip(poly.tolist(), dist.tolist()), float).reshape(-1, poly.shape[1])
 
 
 def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
@@ -202,13 +226,8 @@ def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
 
 def clip_rect(poly_px: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Clip a convex polygon of pixels (k, D >= 2) to lo <= (u, v) <= hi."""
-    for ax in (0, 1):
-        if len(poly_px) == 0:
-            break
-        poly_px = clip_polygon(poly_px, poly_px[:, ax] - lo[ax])
-        if len(poly_px):
-            poly_px = clip_polygon(poly_px, hi[ax] - poly_px[:, ax])
-    return poly_px
+    out = _clip_rect(poly_px.tolist(), lo.tolist(), hi.tolist())
+    return np.array(out, float).reshape(-1, poly_px.shape[1])
 
 
 # ---- the rasteriser -----------------------------------------------------------------------
@@ -299,17 +318,20 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
     fix = float(1 << SHIFT)
     nv = fs.nverts[idx].astype(np.int64)
     clipped: dict[int, np.ndarray] = {}
-    lo = np.array([W / 2 - GUARD, H / 2 - GUARD])
-    hi = np.array([W / 2 + GUARD, H / 2 + GUARD])
+    lo, hi = [W / 2 - GUARD, H / 2 - GUARD], [W / 2 + GUARD, H / 2 + GUARD]
+    fx, fy, cx, cy = K[[0, 1, 0, 1], [0, 1, 2, 2]].tolist()
     for i in np.flatnonzero(bad).tolist():
-        p = clip_near(c[:, : nv[i], ok[i]].T)
+        p = c[:, : nv[i], ok[i]]
+        p = _clip(p.T.tolist(), (p[2] - NEAR_M).tolist())
         if len(p) >= 3:
-            depth[i] = p[:, 2].mean()
-            p = clip_rect(np.stack([K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2],
-                                    K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]], -1), lo, hi)
+            depth[i] = np.mean([v[2] for v in p])
+            p = _clip_rect([[fx * x / z + cx, fy * y / z + cy] for x, y, z in p], lo, hi)
         if len(p) >= 3:
-            box[:, i] = p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()
-        clipped[i] = p[:, :2] * fix + 0.5
+            us, vs = [v[0] for v in p], [v[1] for v in p]
+            box[:, i] = min(us), max(us), min(vs), max(vs)
+            clipped[i] = np.array(p) * fix + 0.5
+        else:
+            clipped[i] = np.zeros((0, 2))
     P = max([k] + [len(q) for q in clipped.values()])
     pts = np.empty((len(idx), P, 2), np.int32)
     pts[:, :k] = (uv.take(ok, 2) * fix + 0.5).T
@@ -415,22 +437,23 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
     group the ray crosses before the centre must be drawn after it (key above the big one's),
     one the ray meets beyond the centre before it (key below)."""
     key = np.full(len(groups), np.inf)
-    key[visible] = groups.distance(cam_xy, visible)
-    big = groups.half[visible].max(1) > BIG_M
+    o = groups.local(cam_xy, visible)  # (2, V): the camera in the footprints' frames
+    half = groups.half[visible]
+    key[visible] = footprint_distance(o, half)
+    big = half.max(1) > BIG_M
     B, Sg = visible[big], visible[~big]
     if len(B) == 0 or len(Sg) == 0:
         return key
     # the camera and the rays in each big footprint's frame: axis 0 along, 1 across it
-    c, s = np.cos(groups.yaw[B]), np.sin(groups.yaw[B])
-    o = cam_xy - groups.xy[B]  # (B, 2)
-    o = np.stack([o[:, 0] * c + o[:, 1] * s, o[:, 1] * c - o[:, 0] * s])[:, None]  # (2, 1, B)
+    c, s = groups.axes[:, B]
+    o = o[:, None, big]  # (2, 1, B)
     d = groups.xy[Sg] - cam_xy  # (S, 2) rays, t = 1 at the centres
     dx, dy = d[:, :1], d[:, 1:]
     d = np.stack([dx * c + dy * s, dy * c - dx * s])  # (2, S, B)
-    h = groups.half[B].T[:, None]  # (2, 1, B)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ta, tb = (-h - o) / d, (h - o) / d
+    h = half[big].T[:, None]  # (2, 1, B)
     par = d == 0  # parallel to a slab: inside it for every t or for none
+    den = np.where(par, 1.0, d)
+    ta, tb = (-h - o) / den, (h - o) / den
     inside = np.abs(o) <= h
     tmin = np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)).max(0)
     tmax = np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)).min(0)
@@ -479,13 +502,15 @@ def _shifted(M: np.ndarray, x0: np.ndarray, y0: np.ndarray) -> np.ndarray:
 
 
 def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
-                covered: np.ndarray, rgb: np.ndarray, sem: np.ndarray | None) -> list[list[int]]:
+                covered: np.ndarray, gain: float, rgb: np.ndarray,
+                sem: np.ndarray | None) -> None:
     """Paint the sky image `sky` (H, W, 3) into the sky rows of rgb (H, W, 3) and map the
-    ground texture into its ground rows (and its classes into sem (H, W) when given) through
-    g_img (3, 3) (image px -> world ground m), except on the tiles `covered` (b c,) bool
-    (`_SpecConst.tile_box`) that faces will paint over: each band of tile rows is done as runs
-    of free tiles, and runs repeating the band above extend its blocks downwards. Returns the
-    blocks done: [level, first row, end row, first column, end column] each."""
+    ground texture into its ground rows, times `gain` (the ground's light), (and its classes
+    into sem (H, W) when given) through g_img (3, 3) (image px -> world ground m), except on
+    the tiles `covered` (b c,) bool (`_SpecConst.tile_box`) that faces will paint over: each
+    band of tile rows is done as runs of free tiles, and runs repeating the band above extend
+    its blocks downwards. A ground block is warped (4 channels) into a scratch image, then
+    converted to RGB in place."""
     nb, nc = len(sc.bands), len(sc.col_edges) - 1
     free = np.zeros((nb, nc + 2), np.int8)
     free[:, 1:-1] = ~covered.reshape(nb, nc)
@@ -511,16 +536,20 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
     m_rgb = _shifted(to_tex[np.maximum(at[:, 0], 0)], at[:, 3], at[:, 1])  # (sky: unused)
     if sem is not None:
         m_sem = _shifted(to_tex[np.zeros(len(at), np.int64)], at[:, 3], at[:, 1])
+    scratch = np.empty((*rgb.shape[:2], 4), np.uint8)
     for i, (level, r0, r1, x0, x1) in enumerate(blocks):
         if level == SKY_LEVEL:
             rgb[r0:r1, x0:x1] = sky[r0:r1, x0:x1]
             continue
-        cv2.warpPerspective(tex.rgb[level], m_rgb[i], (x1 - x0, r1 - r0), dst=rgb[r0:r1, x0:x1],
-                            **_WARP_LINEAR)
+        out = rgb[r0:r1, x0:x1]
+        cv2.warpPerspective(tex.rgba[level], m_rgb[i], (x1 - x0, r1 - r0),
+                            dst=scratch[r0:r1, x0:x1], **_WARP_LINEAR)
+        cv2.cvtColor(scratch[r0:r1, x0:x1], cv2.COLOR_RGBA2RGB, dst=out)
+        if gain != 1.0:
+            cv2.convertScaleAbs(out, dst=out, alpha=gain)
         if sem is not None:
             cv2.warpPerspective(tex.semantic, m_sem[i], (x1 - x0, r1 - r0),
                                 dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
-    return blocks
 
 
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
@@ -562,24 +591,24 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
     g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
-    blocks = _background(scene.static.texture, sc, g_img, sky, occ.inside(sc.tile_box).any(1),
-                         rgb, sem)
-    g = rgb[sc.row_ground:]
     gain = look.ambient * (1.0 - look.road_darkening)
-    if look.night:  # the ego's headlight beams on the ground
-        lit = g.astype(np.float32)
-        lit *= gain + (1.0 - gain) * 0.85 * _beam(spec, sc)
-        np.minimum(lit, 255.0, out=lit)
-        g[:] = lit.astype(np.uint8)
-    elif gain != 1.0:  # on the ground blocks only: faces cover the other tiles
-        for _, r0, r1, x0, x1 in (b for b in blocks if b[0] != SKY_LEVEL):
-            cv2.convertScaleAbs(rgb[r0:r1, x0:x1], dst=rgb[r0:r1, x0:x1], alpha=gain)
-    if sheen:  # the wet road mirrors the horizon sky, more at grazing angles
+    _background(scene.static.texture, sc, g_img, sky, occ.inside(sc.tile_box).any(1),
+                1.0 if look.night else gain, rgb, sem)
+    g = rgb[sc.row_ground:]
+    # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
+    # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
+    if look.night:  # the ego's headlight beams on the ground: gain <= 1, so the light
+        # factor gain + (1 - gain) 0.85 beam stays below 1 and the product within 0..255
+        f = cv2.cvtColor(gain + (1.0 - gain) * 0.85 * _beam(spec, sc), cv2.COLOR_GRAY2RGB)
+        np.copyto(g, cv2.multiply(g, f, dtype=cv2.CV_32F), casting="unsafe")
+    if sheen:  # the wet road mirrors the horizon sky, more at grazing angles:
+        # lit + a (sky - lit), computed as lit - a (lit - sky) (the same float32 result)
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
-        a *= np.isin(sem[sc.row_ground:], ROAD_CLASSES)[..., None]
-        lit = g.astype(np.float32)
-        lit += a * (np.asarray(look.sky_bottom_rgb, np.float32) - lit)
-        g[:] = lit.astype(np.uint8)
+        a *= cv2.LUT(sem[sc.row_ground:], _ROAD_LUT)
+        sky_rgb = (*np.asarray(look.sky_bottom_rgb, np.float32).tolist(), 0.0)
+        d = cv2.subtract(g, sky_rgb, dtype=cv2.CV_32F)
+        d *= cv2.cvtColor(a, cv2.COLOR_GRAY2RGB)
+        np.copyto(g, cv2.subtract(g, d, dtype=cv2.CV_32F), casting="unsafe")
     h0, h1 = sc.haze_rows
     if h1 > h0:  # ground rows: the sky image there is the horizon colour
         cv2.blendLinear(rgb[h0:h1], sky[h0:h1], *sc.haze_weights, dst=rgb[h0:h1])

@@ -16,6 +16,7 @@ from sim.sensors.raster import (
     SKY_DEPTH_M,
     ProjectedFaces,
     clip_near,
+    clip_rect,
     hidden_faces,
     painted_faces,
     render_camera,
@@ -317,12 +318,12 @@ def test_tiles_under_the_largest_faces_are_skipped_exactly(world, monkeypatch) -
     background = raster._background
     skipped: list[int] = []
 
-    def counted(tex, sc, g_img, sky, covered, rgb, sem):
+    def counted(tex, sc, g_img, sky, covered, gain, rgb, sem):
         skipped.append(int(covered.sum()))
-        return background(tex, sc, g_img, sky, covered, rgb, sem)
+        return background(tex, sc, g_img, sky, covered, gain, rgb, sem)
 
-    def every_tile(tex, sc, g_img, sky, covered, rgb, sem):
-        return background(tex, sc, g_img, sky, np.zeros_like(covered), rgb, sem)
+    def every_tile(tex, sc, g_img, sky, covered, gain, rgb, sem):
+        return background(tex, sc, g_img, sky, np.zeros_like(covered), gain, rgb, sem)
 
     for spec in rig(352, 192):
         monkeypatch.setattr(raster, "_background", counted)
@@ -341,7 +342,41 @@ def test_ground_texture_border_is_terrain(world) -> None:
     outermost texels are terrain (the texture's margin)."""
     tex = Scene.build(world.map, world.ego.xy, world.ego.heading, world.ego_table(),
                       world.signals.state(world.t)).static.texture
-    for img, v in [(lvl, np.array(GROUND_RGB["terrain"])) for lvl in tex.rgb] + [
+    for img, v in [(lvl, np.array([*GROUND_RGB["terrain"], 255])) for lvl in tex.rgba] + [
             (tex.semantic, np.array(SemanticClass.TERRAIN))]:
         border = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
         assert (border == v).all()
+
+
+def test_clip_rect_keeps_the_part_inside() -> None:
+    """A square half outside the image's left and top edges keeps its inside quarter; one
+    wholly outside vanishes."""
+    sq = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
+    out = clip_rect(sq, np.array([0.0, 0.0]), np.array([100.0, 100.0]))
+    assert out.shape == (4, 2) and out.min() == 0.0 and out.max() == 5.0
+    nxt = np.roll(out, -1, 0)
+    area = 0.5 * abs((out[:, 0] * nxt[:, 1] - out[:, 1] * nxt[:, 0]).sum())
+    assert area == 25.0
+    assert len(clip_rect(sq - 50.0, np.array([0.0, 0.0]), np.array([100.0, 100.0]))) == 0
+
+
+def test_footprint_distance_matches_brute_force() -> None:
+    """Groups.distance (through the footprints' frames, Groups.local) equals the distance to
+    densely sampled footprint rectangles, 0 inside, with or without a selection."""
+    from sim.sensors.scene import Groups
+
+    rng = np.random.default_rng(0)
+    g = Groups(rng.normal(0, 10, (20, 2)), rng.uniform(-np.pi, np.pi, 20),
+               rng.uniform(0.2, 6.0, (20, 2)))
+    s = np.linspace(-1.0, 1.0, 401)
+    for p in rng.normal(0, 15, (10, 2)):
+        d = g.distance(p)
+        for i in range(len(g)):
+            c, sn = np.cos(g.yaw[i]), np.sin(g.yaw[i])
+            u, v = np.meshgrid(s * g.half[i, 0], s * g.half[i, 1])
+            pts = g.xy[i] + np.stack([u * c - v * sn, u * sn + v * c], -1).reshape(-1, 2)
+            loc = g.local(p, np.array([i]))[:, 0]
+            inside = (np.abs(loc) <= g.half[i]).all()
+            brute = 0.0 if inside else np.hypot(*(pts - p).T).min()
+            assert abs(d[i] - brute) < 0.05 * g.half[i].max() + 1e-9
+        assert np.array_equal(g.distance(p, np.array([3, 7])), d[[3, 7]])
