@@ -92,7 +92,7 @@ def main() -> None:
         dl = clip_loader(ds, batch_size=8, shuffle=True, num_workers=a.workers,
                          generator=torch.Generator().manual_seed(0), prefetch_factor=4,
                          drop_last=True)
-        loader_round(dl, 1)  # workers started and warm
+        loader_round(dl, 2)  # workers started, their shared-memory slots allocated
         loaded = loader_s = raw_s = 0.0
         with mp.get_context("fork").Pool(a.workers) as pool:
             for _ in range(a.rounds):  # alternating, so both see the same machine
