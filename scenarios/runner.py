@@ -240,14 +240,20 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     t_wall = time.perf_counter()
     world = world or World(world_config)
     start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
+    placeable = []
     for sc in scenarios:  # a scenario may place the ego (ParkingExit starts it parked)
-        pose = getattr(sc, "start_pose", lambda w, r: None)(world, route)
+        try:
+            pose = getattr(sc, "start_pose", lambda w, r: None)(world, route)
+        except ValueError as e:  # left out, as one that cannot be set up below
+            print(f"drivecot-run: scenario left out: {e}", file=sys.stderr)
+            continue
+        placeable.append(sc)
         if pose is not None:
             start_xy, start_h = np.asarray(pose[0], float), float(pose[1])
             start_speed = 0.0
     world.reset(seed, start_xy, start_h, float(start_speed), route=route)
     kept = []
-    for sc in scenarios:  # one scenario that cannot be placed does not end the run
+    for sc in placeable:  # one scenario that cannot be placed does not end the run
         try:
             sc.setup(world, route)
             kept.append(sc)

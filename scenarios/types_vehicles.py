@@ -3,6 +3,7 @@ control loss and an emergency vehicle from behind."""
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -26,6 +27,7 @@ from sim.types import ActorKind, LaneKind
 
 SPOT_BEHIND_M = 5.0  # map parked cars kept this far behind the ego's spot (m)
 SPOT_AHEAD_M = 11.0  # and this far ahead: room to pull out (m)
+SPOT_MAX_M = 15.0  # the ego's spot at most this far from the trigger point (m)
 
 
 @register("ParkingExit")
@@ -54,13 +56,20 @@ class ParkingExit(Scenario):
             raise ValueError(f"scenario {self.name!r} (ParkingExit): no parking lane on the "
                              f"{self.p('direction')} of lane {self.trigger_lane}")
         s = self.trigger_s * lt.length[lane] / max(lt.length[self.trigger_lane], 1e-9)
-        return lane, self._free_spot(world.map, lane, float(s))
+        spot = self._free_spot(world.map, lane, float(s))
+        off = math.inf if spot is None else float(np.hypot(*(
+            lt.pose(np.array([lane]), np.array([spot]))[0][0]
+            - self.route.points[self.trigger_index])))
+        if off > SPOT_MAX_M:  # the route starts beside the ego, as the leaderboard's
+            raise ValueError(f"scenario {self.name!r} (ParkingExit): no free parking spot on "
+                             f"lane {lane} within {SPOT_MAX_M:.0f} m of the trigger point")
+        return lane, spot
 
     @staticmethod
-    def _free_spot(world_map, lane: int, s: float) -> float:
+    def _free_spot(world_map, lane: int, s: float) -> float | None:
         """The arc length nearest `s` on the parking lane with none of the map's own parked cars
-        from SPOT_BEHIND_M behind to SPOT_AHEAD_M ahead (room to pull out); `s` when there is
-        no such spot."""
+        from SPOT_BEHIND_M behind to SPOT_AHEAD_M ahead (room to pull out); None when there is
+        no such spot (the ego would start inside a parked car)."""
         lt, props = world_map.lanes, world_map.props
         cars = props.center[props.kind == PropKind.PARKED_CAR]
         pts = lt.polyline(lane)
@@ -71,7 +80,7 @@ class ParkingExit(Scenario):
         rel = car_s[None] - cand[:, None]
         ok = np.flatnonzero(~((rel > -SPOT_BEHIND_M) & (rel < SPOT_AHEAD_M)).any(axis=1))
         if len(ok) == 0:
-            return s
+            return None
         return float(cand[ok[np.argmin(np.abs(cand[ok] - s))]])
 
     @property

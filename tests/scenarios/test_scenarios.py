@@ -382,3 +382,37 @@ def test_every_type_sets_up_triggers_and_runs(name: str) -> None:
         assert sc.timed_out is False
         return
     raise AssertionError(f"{name}: no candidate route fits")
+
+
+def test_parking_exit_without_a_free_spot_near_the_trigger_is_left_out(urban: World,
+                                                                       capsys) -> None:
+    """A parking lane full of parked cars: no spot to start from, so the scenario is left out
+    (it used to start the ego inside a parked car, or tens of metres along the route) and the
+    run starts at the route's first point."""
+    from types import SimpleNamespace
+
+    from scenarios.runner import FollowerDriver, run_route
+    from scenarios.types_vehicles import ParkingExit
+    from sim.map import PropKind
+
+    route = straight_route(urban)
+    sc = make_scenario("ParkingExit", "p", trigger_at(route, 15))
+    sc.locate(route)
+    lane, s = sc._parking(urban)  # a free spot on the plain map
+    lt = urban.map.lanes
+    assert lt.kind[lane] == LaneKind.PARKING
+    cars = lt.polyline(lane)[::5]  # a parked car every 5 m along the whole lane
+    full = SimpleNamespace(lanes=lt, props=SimpleNamespace(
+        center=cars, kind=np.full(len(cars), PropKind.PARKED_CAR)))
+    assert ParkingExit._free_spot(full, lane, s) is None
+    assert ParkingExit._free_spot(urban.map, lane, s) == s
+
+    class Unplaceable(ParkingExit):
+        @staticmethod
+        def _free_spot(world_map, lane: int, s: float) -> float | None:
+            return None
+
+    res = run_route(urban.config, route, FollowerDriver(), 0,
+                    scenarios=[Unplaceable("p", trigger_at(route, 15))], max_s=0.2)
+    assert "ParkingExit): no free parking spot" in capsys.readouterr().err
+    assert res.results["termination"] == "max_time" and res.ticks > 0
