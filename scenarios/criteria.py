@@ -377,14 +377,14 @@ class RouteProgress(Criterion):
         self.dist_m = float(d[j])
         self.near = lo + j
         margin = self.cfg.off_route_margin_m
-        # the route's lanes around the nearest point: the ego beside the route may be on a
-        # lane segment next to the route's previous or next one
-        lanes = np.unique(self.route_lanes[max(lo + j - ROUTE_LANES_NEAR, 0):
-                                           lo + j + ROUTE_LANES_NEAR + 1])
-        ego_d = float(getattr(world, "ego_d", 0.0))
-        self.on_route = self.dist_m <= self.half_width[lo + j] + margin or any(
-            on_parallel_lane(self.lanes, int(k), int(world.ego_lane), ego_d, margin)
-            for k in lanes)
+        self.on_route = self.dist_m <= self.half_width[lo + j] + margin
+        if not self.on_route:
+            # the route's lanes around the nearest point: the ego beside the route may be on a
+            # lane segment next to the route's previous or next one
+            lanes = np.unique(self.route_lanes[max(lo + j - ROUTE_LANES_NEAR, 0):
+                                               lo + j + ROUTE_LANES_NEAR + 1])
+            self.on_route = any(on_parallel_lane(self.lanes, int(k), int(world.ego_lane),
+                                                 float(world.ego_d), margin) for k in lanes)
         if self.on_route:
             self.i = max(self.i, lo + j)  # progress only counts on the route
 
