@@ -4,7 +4,7 @@
                   --routes eval|train|val|test|FILE.xml --out DIR [--workers N]
                   [--backend process|ray] [--video] [--route-ids ID ...] [--seed S]
 
-One job per route (dataset.backends.run_all: inline for one worker, a spawn process pool, or
+One job per route (dataset.backends.run_all: inline for one worker, a process pool, or
 Ray tasks), each running `scenarios.runner.run_spec` with a fresh driver and writing
 DIR/routes/<route id>/results.json (scenarios.metrics' schema) and run_log.npz, plus run.mp4
 with --video (scenarios.replay.render_video: top-down view, front camera and the CoT decision

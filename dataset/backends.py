@@ -7,7 +7,11 @@ back as its `error` (formatted traceback) instead of stopping the others.
 The process pool gives each worker one item at a time and keeps items of one `group` (e.g. the
 town of a scenario job) on the workers that ran that group before, so that what a worker
 caches per group (a town's map, its static geometry) is built by as few workers as possible
-(`Affinity`). Where an item runs never changes its result.
+(`Affinity`). Where an item runs never changes its result. Workers come from a fork server
+where the platform has one: the server imports the job's module once, and each worker is forked
+from it with that module loaded (about 2 s for the pool instead of 3-6 s for two spawned workers,
+each importing the simulator); elsewhere they are spawned. Not a plain fork of this process: a
+lock held by one of its threads (Ray's, gRPC's) at the fork hangs the worker.
 """
 
 from __future__ import annotations
@@ -18,13 +22,24 @@ from collections import deque
 from collections.abc import Callable, Hashable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
+from multiprocessing.context import BaseContext
 from typing import Any
 
 BACKENDS = ("process", "ray")
 
 Outcome = tuple[Any, Any, str | None]
 Group = Callable[[Any], Hashable]
+
+
+def _start_method(fn: Callable) -> BaseContext:
+    """The fork server, preloading the module of `fn` (a function or a functools.partial of
+    one), where the platform has one (Linux, macOS); else spawn (Windows)."""
+    if "forkserver" not in get_all_start_methods():
+        return get_context("spawn")
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload([getattr(fn, "func", fn).__module__])
+    return ctx
 
 
 def _init_worker() -> None:
@@ -96,7 +111,7 @@ def _inline(fn: Callable, items: Iterable) -> Iterator[Outcome]:
 def _process(fn: Callable, items: Iterable, workers: int, group: Group | None
              ) -> Iterator[Outcome]:
     plan = Affinity(items, group)
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+    with ProcessPoolExecutor(workers, mp_context=_start_method(fn),
                              initializer=_init_worker) as pool:
         running: dict[Future, tuple[Hashable, Any]] = {}  # future -> (group, item)
 
