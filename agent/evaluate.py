@@ -3,14 +3,19 @@
     drivecot-eval --agent expert|idm|follower|file:AGENT.py|ckpt:PATH|module:Class
                   --routes eval|train|val|test|FILE.xml --out DIR [--workers N]
                   [--backend process|ray] [--video] [--route-ids ID ...] [--seed S]
+                  [--repetitions N]
 
-One job per route (dataset.backends.run_all: inline for one worker, a process pool, or
-Ray tasks), each running `scenarios.runner.run_spec` with a fresh driver and writing
+One job per route and repetition (dataset.backends.run_all: inline for one worker, a process
+pool, or Ray tasks), each running `scenarios.runner.run_spec` with a fresh driver and writing
 DIR/routes/<route id>/results.json (scenarios.metrics' schema) and run_log.npz, plus run.mp4
 with --video (scenarios.replay.render_video: top-down view, front camera and the CoT decision
 when the driver gives one). Then DIR/summary.json (scenarios.evaluation's schema: global means,
 infractions per km by kind, per route, per scenario type) and DIR/summary.md (the tables). A
-route whose job raises is listed under "failed" and makes the exit status 1.
+route whose job raises is listed under "failed" and makes the exit status 1. As the
+leaderboard's --repetitions: with N > 1 every route runs N times, repetition k with world seed
+S + k, each a route of its own, "<route id>_rep<k>" (its folder and its results' route_id), and
+the global scores are means over all of them (a route's DS moves by 10-20 points between world
+seeds, so one seed is a noisy measure of a driver).
 
 Drivers (`make_eval_driver`): a name of scenarios.runner.DRIVERS (expert: privileged, the
 rule-based expert; idm: pure pursuit + IDM, ignores lights, signs and pedestrians; follower),
@@ -109,11 +114,18 @@ class EvalJob:
     max_s: float | None = None
     video: bool = False
     video_every: int = 2
+    repetition: int | None = None  # k of "<route id>_rep<k>"; None: the only run
+
+    @property
+    def route_id(self) -> str:
+        """The id of this run in the results (module docstring)."""
+        rid = str(self.spec.id)
+        return rid if self.repetition is None else f"{rid}_rep{self.repetition}"
 
 
 def run_eval_job(job: EvalJob) -> RouteOutcome:
     """Run one route (module docstring); the driver is destroyed afterwards if it can be."""
-    rel = Path("routes") / str(job.spec.id)
+    rel = Path("routes") / job.route_id
     out = Path(job.out) / rel
     driver = make_eval_driver(job.agent, job.agent_config)
     activity = ScenarioActivity()
@@ -121,7 +133,7 @@ def run_eval_job(job: EvalJob) -> RouteOutcome:
         res = run_spec(job.spec, driver, job.seed, out, vehicles=job.vehicles,
                        pedestrians=job.pedestrians,
                        criteria_config=CriteriaConfig(blocked_s=job.blocked_s), max_s=job.max_s,
-                       driver_name=job.agent, on_step=activity)
+                       driver_name=job.agent, on_step=activity, route_id=job.route_id)
     finally:
         destroy = getattr(driver, "destroy", None)
         if callable(destroy):
@@ -145,17 +157,24 @@ def load_routes(source: str) -> list[RouteSpec]:
 
 def evaluate(specs: list[RouteSpec], agent: str, out: Path, routes_source: str,
              workers: int = 1, backend: str = "process", address: str | None = None,
-             agent_config: str = "", stream=sys.stderr, **job_kw) -> dict:
-    """Evaluate `agent` on `specs` (module docstring); returns the summary (also written)."""
+             agent_config: str = "", stream=sys.stderr, seed: int = 0, repetitions: int = 1,
+             **job_kw) -> dict:
+    """Evaluate `agent` on `specs`, each `repetitions` times (module docstring); returns the
+    summary (also written)."""
+    if repetitions < 1:
+        raise ValueError(f"--repetitions {repetitions}: must be at least 1")
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [EvalJob(s, agent, agent_config, str(out), **job_kw) for s in specs]
+    jobs = [EvalJob(s, agent, agent_config, str(out), seed=seed + k,
+                    repetition=k if repetitions > 1 else None, **job_kw)
+            for s in specs for k in range(repetitions)]
     done: dict[str, RouteOutcome] = {}
     failed: list[tuple[str, str]] = []
-    print(f"drivecot-eval: {agent} on {len(jobs)} routes of {routes_source}, {workers} "
+    reps = f" x {repetitions} repetitions" if repetitions > 1 else ""
+    print(f"drivecot-eval: {agent} on {len(specs)} routes of {routes_source}{reps}, {workers} "
           f"worker(s), backend {backend} -> {out}", file=stream)
     for job, outcome, err in run_all(run_eval_job, jobs, workers, backend, address):
-        rid = str(job.spec.id)
+        rid = job.route_id
         if err is not None:
             failed.append((rid, err))
             print(f"drivecot-eval: route {rid} failed: {err.strip().splitlines()[-1]}",
@@ -166,9 +185,9 @@ def evaluate(specs: list[RouteSpec], agent: str, out: Path, routes_source: str,
         print(f"drivecot-eval: {rid} DS {s['DS']:.1f} RC {s['RC']:.1f} IS {s['IS']:.3f} "
               f"{outcome.results['termination']} ({len(done) + len(failed)}/{len(jobs)})",
               file=stream)
-    order = [str(s.id) for s in specs]
-    summary = eval_summary([done[i] for i in order if i in done], agent, routes_source,
-                           job_kw.get("seed", 0), sorted(failed, key=lambda f: order.index(f[0])))
+    order = [j.route_id for j in jobs]
+    summary = eval_summary([done[i] for i in order if i in done], agent, routes_source, seed,
+                           sorted(failed, key=lambda f: order.index(f[0])), repetitions)
     validate_eval_summary(summary)
     (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=1))
     (out / TABLE_NAME).write_text(summary_markdown(summary))
@@ -189,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", choices=BACKENDS, default="process")
     ap.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
     ap.add_argument("--seed", type=int, default=0, help="world seed of every route")
+    ap.add_argument("--repetitions", type=int, default=1,
+                    help="runs of each route, the k-th with world seed S + k (the "
+                         "leaderboard's --repetitions)")
     ap.add_argument("--vehicles", type=int, default=30, help="background vehicles")
     ap.add_argument("--pedestrians", type=int, default=15)
     ap.add_argument("--blocked-s", type=float, default=180.0,
@@ -207,6 +229,8 @@ def main(argv: list[str] | None = None) -> int:
         agent = a.agent
         if agent.startswith("file:"):  # workers may start elsewhere: an absolute path
             agent = "file:" + str(Path(agent[5:]).resolve())
+        if a.repetitions < 1:
+            raise DriverSpecError(f"--repetitions {a.repetitions}: must be at least 1")
         driver = make_eval_driver(agent, a.agent_config)  # fail here, not in every worker
         if isinstance(driver, AgentDriver):
             driver.check()
@@ -214,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"drivecot-eval: {e}", file=sys.stderr)
         return 2
     summary = evaluate(specs, agent, a.out, a.routes, a.workers, a.backend, a.address,
-                       a.agent_config, seed=a.seed, vehicles=a.vehicles,
+                       a.agent_config, seed=a.seed, repetitions=a.repetitions,
+                       vehicles=a.vehicles,
                        pedestrians=a.pedestrians, blocked_s=a.blocked_s, max_s=a.max_s,
                        video=a.video, video_every=a.video_every)
     g = summary["global"]

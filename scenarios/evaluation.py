@@ -11,7 +11,9 @@ belong to none.
 
 Summary (`eval_summary`, `validate_eval_summary`; summary.json of drivecot-eval):
 {
-  "schema": "drivecot.eval/1", "driver": str, "routes_source": str, "seed": int,
+  "schema": "drivecot.eval/2", "driver": str, "routes_source": str, "seed": int (the first
+  repetition's world seed), "repetitions": int (runs of each route: seeds seed .. seed + n - 1;
+  with n > 1 each run is a "route" of its own, id "<route id>_rep<k>", as the leaderboard's),
   "global": scenarios.metrics.summarize over the routes that ran (means of DS / RC / IS,
             infraction counts and per km over the total km, terminations),
   "routes": [{"route_id", "town", "DS", "RC", "IS", "termination", "km_driven",
@@ -35,7 +37,7 @@ from dataclasses import dataclass
 from scenarios.criteria import INFRACTION_KINDS, MIN_SPEED, OUTSIDE_ROUTE
 from scenarios.metrics import summarize, validate_summary
 
-EVAL_SCHEMA = "drivecot.eval/1"
+EVAL_SCHEMA = "drivecot.eval/2"  # 2: "repetitions"
 GRACE_S = 0.1  # an infraction this long after its scenario finished still counts for it
 ROUTE_LEVEL = (OUTSIDE_ROUTE, MIN_SPEED)
 
@@ -118,7 +120,7 @@ def _mean(rows: Sequence[dict], key: str) -> float:
 
 
 def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: str, seed: int,
-                 failed: Sequence[tuple[str, str]] = ()) -> dict:
+                 failed: Sequence[tuple[str, str]] = (), repetitions: int = 1) -> dict:
     """The evaluation summary (module docstring); `failed`: (route id, error) pairs."""
     routes = [o.entry() for o in outcomes]
     per_type: dict[str, dict] = {}
@@ -137,13 +139,15 @@ def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: s
                    "infraction_counts": v["infraction_counts"]}
              for typ, v in sorted(per_type.items())}
     return {"schema": EVAL_SCHEMA, "driver": str(driver), "routes_source": str(routes_source),
-            "seed": int(seed), "global": summarize([o.results for o in outcomes]),
+            "seed": int(seed), "repetitions": int(repetitions),
+            "global": summarize([o.results for o in outcomes]),
             "routes": routes, "scenario_types": types,
             "unattributed_infraction_counts": unattributed,
             "failed": [{"route_id": str(i), "error": str(e)} for i, e in failed]}
 
 
-_TOP = {"schema": str, "driver": str, "routes_source": str, "seed": int, "global": dict,
+_TOP = {"schema": str, "driver": str, "routes_source": str, "seed": int, "repetitions": int,
+        "global": dict,
         "routes": list, "scenario_types": dict, "unattributed_infraction_counts": dict,
         "failed": list}
 _ROUTE = {"route_id": str, "town": str, "DS": float, "RC": float, "IS": float,
@@ -227,13 +231,18 @@ def _counts_text(counts: dict) -> str:
     return ", ".join(f"{k} {n}" for k, n in counts.items() if n) or "-"
 
 
+def _seeds_text(d: dict) -> str:
+    n, s = d["repetitions"], d["seed"]
+    return f"seed {s}" if n == 1 else f"{n} repetitions of each route (seeds {s}-{s + n - 1})"
+
+
 def summary_markdown(d: dict) -> str:
     """The summary as markdown tables: global DS / RC / IS, per route, infractions per km by
     kind, per scenario type."""
     g = d["global"]
     lines = [f"# Closed-loop evaluation: `{d['driver']}` on `{d['routes_source']}`", "",
              f"{g['n_routes']} routes, {g['km_driven']:.2f} km, {g['duration_s']:.0f} simulated "
-             f"s, seed {d['seed']}; failed: {len(d['failed'])}.", "",
+             f"s, {_seeds_text(d)}; failed: {len(d['failed'])}.", "",
              *_table(("DS", "RC", "IS"), [(g["DS"], g["RC"], g["IS"])]), "", "## Routes", "",
              *_table(("route", "town", "DS", "RC", "IS", "termination", "km", "infractions"),
                      [(r["route_id"], r["town"], r["DS"], r["RC"], r["IS"], r["termination"],

@@ -365,12 +365,13 @@ class TownError(ValueError):
 def run_spec(spec, driver: Driver, seed: int = 0, out_dir: Path | str | None = None, *,
              vehicles: int = 30, pedestrians: int = 15, weather: str | None = None,
              criteria_config: CriteriaConfig | None = None, max_s: float | None = None,
-             driver_name: str | None = None, on_step: StepHook | None = None) -> RunResult:
+             driver_name: str | None = None, on_step: StepHook | None = None,
+             route_id: str | None = None) -> RunResult:
     """Run one route of a route file (a scenarios.route_file.RouteSpec) with `driver`: its
     town with `vehicles` / `pedestrians` of background traffic, its dense route, the scenarios
     whose triggers lie on it (`route_scenarios`) and its weather keyframes unless `weather`
-    (a preset name) is given for the whole run. The rest as `run_route`; TownError when the
-    town is unknown."""
+    (a preset name) is given for the whole run. route_id: the id its results carry (default
+    the spec's). The rest as `run_route`; TownError when the town is unknown."""
     from scenarios.route_file import dense_route  # lazy: written alongside
 
     keyframes = None if weather else (list(spec.weathers) or None)
@@ -382,7 +383,8 @@ def run_spec(spec, driver: Driver, seed: int = 0, out_dir: Path | str | None = N
     world = World(config)
     route = dense_route(spec, world.map)
     return run_route(config, route, driver, seed, route_scenarios(spec, route), max_s=max_s,
-                     criteria_config=criteria_config, route_id=str(spec.id), town=str(spec.town),
+                     criteria_config=criteria_config,
+                     route_id=str(spec.id) if route_id is None else route_id, town=str(spec.town),
                      out_dir=out_dir, world=world, driver_name=driver_name, weathers=keyframes,
                      on_step=on_step)
 

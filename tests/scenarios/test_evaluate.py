@@ -274,3 +274,28 @@ class Exploding(IDMDriver):
         if world.t > 1.0:
             raise RuntimeError("kaboom")
         return super().step(world)
+
+
+def test_repetitions_run_each_route_with_the_next_seeds(idm_eval, routes_xml, tmp_path):
+    out = tmp_path / "reps"
+    assert ev.main(["--agent", "idm", "--routes", str(routes_xml), "--out", str(out),
+                    "--repetitions", "2", "--seed", "0", *ARGS]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    validate_eval_summary(s)
+    assert s["repetitions"] == 2 and s["seed"] == 0
+    assert s["global"]["routes"] == ["r0_rep0", "r0_rep1", "r1_rep0", "r1_rep1"]
+    seeds = [json.loads((out / r["results"]).read_text())["seed"] for r in s["routes"]]
+    assert seeds == [0, 1, 0, 1]
+    assert s["global"]["DS"] == pytest.approx(np.mean([r["DS"] for r in s["routes"]]))
+    single = {r["route_id"]: r for r in json.loads((idm_eval / "summary.json").read_text())[
+        "routes"]}
+    for r in s["routes"][::2]:  # repetition 0 is the single run (seed 0)
+        one = single[r["route_id"].removesuffix("_rep0")]
+        assert (r["DS"], r["RC"], r["km_driven"]) == (one["DS"], one["RC"], one["km_driven"])
+    assert "2 repetitions of each route (seeds 0-1)" in (out / "summary.md").read_text()
+
+
+def test_repetitions_below_one_are_refused(routes_xml, tmp_path, capsys):
+    assert ev.main(["--agent", "idm", "--routes", str(routes_xml), "--out",
+                    str(tmp_path / "x"), "--repetitions", "0"]) == 2
+    assert "--repetitions 0: must be at least 1" in capsys.readouterr().err
