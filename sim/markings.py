@@ -18,7 +18,9 @@ DASH_POINTS = 4  # points a dash spans
 
 def band(pts: np.ndarray, width: float) -> np.ndarray:
     """The polygon (2K, 2) of a strip `width` m wide centred on the polyline pts (K, 2)."""
-    d = np.gradient(pts, axis=0) if len(pts) > 2 else np.repeat(pts[1:] - pts[:1], len(pts), 0)
+    d = np.empty_like(pts)  # the direction at each point (np.gradient's, times 2 inside)
+    d[0], d[-1] = pts[1] - pts[0], pts[-1] - pts[-2]
+    d[1:-1] = pts[2:] - pts[:-2]
     lat = lateral(np.arctan2(d[:, 1], d[:, 0])) * width / 2
     return np.concatenate([pts - lat, (pts + lat)[::-1]])
 
