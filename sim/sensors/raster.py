@@ -634,7 +634,7 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         if dep is not None:
             for q, d in zip(polys, pr.depth[order].tolist(), strict=True):
                 fill(dep, q, d, cv2.LINE_8, SHIFT)
-        if sem is not None:
+        if semantic:  # (the sheen only reads the ground's classes, before the faces)
             for q, cl in zip(polys, fs.cls[face].tolist(), strict=True):
                 fill(sem, q, cl, cv2.LINE_8, SHIFT)
     rgb = apply_look(rgb, dep if fog else None, look, rng)

@@ -341,10 +341,16 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
         fog_w = cv2.exp(x)
         fog_w *= np.float32(-lk.fog_strength)
         fog_w += np.float32(lk.fog_strength)  # strength * (1 - exp(-x))
-        if float(fog_w.max()) > 0.5 / 255:
+        row_w = fog_w.max(1)
+        if float(row_w.max()) > 0.5 / 255:
+            # rows without fog (weight 0: nearer than fog_start_m) blend to themselves
+            rows = np.flatnonzero(row_w > 0)
+            r0, r1 = int(rows[0]), int(rows[-1]) + 1
             fog_row = np.tile(np.asarray(lk.fog_rgb, np.float32).round().astype(np.uint8), w)
-            fog_img = np.broadcast_to(fog_row, (h, 3 * w)).reshape(h, w, 3)  # a (fast) copy
-            out = cv2.blendLinear(out, fog_img, 1 - fog_w, fog_w)
+            fog_img = np.broadcast_to(fog_row, (r1 - r0, 3 * w)).reshape(r1 - r0, w, 3)
+            out = out.copy() if out is rgb else out
+            fw = fog_w[r0:r1]
+            cv2.blendLinear(out[r0:r1], fog_img, 1 - fw, fw, dst=out[r0:r1])
 
     n = round(lk.rain_streaks_per_mpx * h * w / 1e6)
     if n > 0:
