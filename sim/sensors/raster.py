@@ -82,9 +82,10 @@ _SPEC_CACHE: dict[tuple[CameraSpec, float], _SpecConst] = {}
 _SKY_CACHE: dict[tuple, np.ndarray] = {}
 
 
-def _remember(cache: dict, key, value):
-    """Store in a small insertion-ordered cache, dropping the oldest entry when full."""
-    if len(cache) >= CACHE_SIZE:
+def _remember(cache: dict, key, value, size: int = CACHE_SIZE):
+    """Store in a small insertion-ordered cache of `size` entries, dropping the oldest entry
+    when full."""
+    if len(cache) >= size:
         cache.pop(next(iter(cache)))
     cache[key] = value
     return value
@@ -149,6 +150,21 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
     b = np.exp(-np.maximum(x, 0.0) / 20.0) * np.clip((half - y) / (0.4 * half), 0.0, 1.0)
     b = np.where((x > 0) & sc.ground_mask[sc.row_ground:], b, 0.0)
     return _remember(_BEAM_CACHE, spec, b.astype(np.float32))
+
+
+_LIGHT_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
+LIGHT_CACHE_SIZE = 12  # night light factors are big ((rows, W, 3) float32): two rigs' worth
+
+
+def _night_light(spec: CameraSpec, sc: _SpecConst, gain: float) -> np.ndarray:
+    """The ground's light factor at night on the ground rows (rows row_ground.., W, 3) float32:
+    gain (<= 1) + (1 - gain) 0.85 beam (`_beam`), spread to the 3 channels (numpy
+    broadcasting over a last axis of 3 is ~3x slower); cached per (spec, gain)."""
+    hit = _LIGHT_CACHE.get((spec, gain))
+    if hit is None:
+        f = cv2.cvtColor(gain + (1.0 - gain) * 0.85 * _beam(spec, sc), cv2.COLOR_GRAY2RGB)
+        hit = _remember(_LIGHT_CACHE, (spec, gain), f, LIGHT_CACHE_SIZE)
+    return hit
 
 
 _SHEEN_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
@@ -241,11 +257,7 @@ def _extrinsics(spec: CameraSpec) -> np.ndarray:
 
 def world_to_camera(scene: Scene, spec: CameraSpec) -> np.ndarray:
     """(4, 4) world -> camera optical frame for this scene's ego pose."""
-    e2w = scene.ego_to_world()  # rigid: its inverse is the transpose and a shift
-    w2e = np.eye(4)
-    w2e[:3, :3] = e2w[:3, :3].T
-    w2e[:3, 3] = -w2e[:3, :3] @ e2w[:3, 3]
-    return _extrinsics(spec) @ w2e
+    return _extrinsics(spec) @ scene.world_to_ego
 
 
 def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray, W: int,
@@ -552,6 +564,16 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
                                 dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
 
 
+def _polygons(pr: ProjectedFaces, order: np.ndarray) -> list[np.ndarray]:
+    """The polygons (nv, 2) int32 of the faces `order` (n,) of pr, in that order: views of
+    pr.pts, most of them quads (taken in one go)."""
+    pts, nv = pr.pts[order], pr.nv[order]
+    polys = list(pts[:, :4])
+    for i in np.flatnonzero(nv != 4).tolist():
+        polys[i] = pts[i, : nv[i]]
+    return polys
+
+
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
                   rng: np.random.Generator | None = None, depth: bool = True,
                   semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
@@ -599,8 +621,8 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
     if look.night:  # the ego's headlight beams on the ground: gain <= 1, so the light
         # factor gain + (1 - gain) 0.85 beam stays below 1 and the product within 0..255
-        f = cv2.cvtColor(gain + (1.0 - gain) * 0.85 * _beam(spec, sc), cv2.COLOR_GRAY2RGB)
-        np.copyto(g, cv2.multiply(g, f, dtype=cv2.CV_32F), casting="unsafe")
+        np.copyto(g, cv2.multiply(g, _night_light(spec, sc, gain), dtype=cv2.CV_32F),
+                  casting="unsafe")
     if sheen:  # the wet road mirrors the horizon sky, more at grazing angles:
         # lit + a (sky - lit), computed as lit - a (lit - sky) (the same float32 result)
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
@@ -622,7 +644,7 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
 
     # ---- painting
     if len(order):
-        polys = [pr.pts[i, :n] for i, n in zip(order.tolist(), pr.nv[order].tolist(), strict=True)]
+        polys = _polygons(pr, order)
         face = pr.face[order]
         cols = fs.rgb[face]
         if look.ambient != 1.0:

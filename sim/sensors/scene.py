@@ -666,6 +666,17 @@ class Scene:
         return Scene(m, ego_xy, float(ego_heading), actors, np.asarray(light_state), geo, faces,
                      Groups.concat([geo.groups, ag]))
 
+    @functools.cached_property
+    def world_to_ego(self) -> np.ndarray:
+        """(4, 4) world -> ego frame, the inverse of `ego_to_world` (rigid: the transpose and
+        a shift); computed once, since every camera of a frame uses it (read-only)."""
+        e2w = self.ego_to_world()
+        w2e = np.eye(4)
+        w2e[:3, :3] = e2w[:3, :3].T
+        w2e[:3, 3] = -w2e[:3, :3] @ e2w[:3, 3]
+        w2e.flags.writeable = False
+        return w2e
+
     def ego_to_world(self) -> np.ndarray:
         """(4, 4) ego frame (x forward, y right, z up) -> world frame."""
         c, s = np.cos(self.ego_heading), np.sin(self.ego_heading)
