@@ -619,18 +619,23 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     g = rgb[sc.row_ground:]
     # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
     # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
+    # The image is made float32 by numpy first: OpenCV's uint8 -> float32 arithmetic
+    # (dtype=CV_32F) is several times slower than the conversion plus float32 arithmetic.
     if look.night:  # the ego's headlight beams on the ground: gain <= 1, so the light
         # factor gain + (1 - gain) 0.85 beam stays below 1 and the product within 0..255
-        np.copyto(g, cv2.multiply(g, _night_light(spec, sc, gain), dtype=cv2.CV_32F),
-                  casting="unsafe")
+        lit = g.astype(np.float32)
+        cv2.multiply(lit, _night_light(spec, sc, gain), dst=lit)
+        np.copyto(g, lit, casting="unsafe")
     if sheen:  # the wet road mirrors the horizon sky, more at grazing angles:
         # lit + a (sky - lit), computed as lit - a (lit - sky) (the same float32 result)
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
         a *= cv2.LUT(sem[sc.row_ground:], _ROAD_LUT)
         sky_rgb = (*np.asarray(look.sky_bottom_rgb, np.float32).tolist(), 0.0)
-        d = cv2.subtract(g, sky_rgb, dtype=cv2.CV_32F)
-        d *= cv2.cvtColor(a, cv2.COLOR_GRAY2RGB)
-        np.copyto(g, cv2.subtract(g, d, dtype=cv2.CV_32F), casting="unsafe")
+        lit = g.astype(np.float32)
+        d = cv2.subtract(lit, sky_rgb)
+        cv2.multiply(d, cv2.cvtColor(a, cv2.COLOR_GRAY2RGB), dst=d)
+        cv2.subtract(lit, d, dst=lit)
+        np.copyto(g, lit, casting="unsafe")
     h0, h1 = sc.haze_rows
     if h1 > h0:  # ground rows: the sky image there is the horizon colour
         cv2.blendLinear(rgb[h0:h1], sky[h0:h1], *sc.haze_weights, dst=rgb[h0:h1])
