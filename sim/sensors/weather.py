@@ -308,6 +308,16 @@ def look(weather: Weather) -> Look:
         night=alt < 0.0, time_of_day=time_of_day(w))
 
 
+def _fog_rows(fog_w: np.ndarray) -> tuple[int, int]:
+    """The rows [r0, r1) of the fog weights (H, W) that hold fog: the others (weight 0, nearer
+    than fog_start_m) blend to themselves. Fog in the first and the last row (the sky, the
+    near ground: fog starting near the camera) gives every row without a search."""
+    if fog_w[0].max() > 0 and fog_w[-1].max() > 0:
+        return 0, len(fog_w)
+    rows = np.flatnonzero((fog_w > 0).any(1))
+    return int(rows[0]), int(rows[-1]) + 1
+
+
 def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
                rng: np.random.Generator | None = None) -> np.ndarray:
     """The post pass of `lk` on a rendered image (the rasteriser already applied the light:
@@ -318,7 +328,8 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
     more; None: no fog). In order, each once:
     - tint: sun_tint_rgb per channel, via a lookup table (skipped when white);
     - fog: pixel = lerp(pixel, fog colour, fog_strength (1 - exp(-x / fog_distance_m))),
-      x = max(min(depth, SKY_DISTANCE_M) - fog_start_m, 0) (the sky counts as 1 km away);
+      x = max(min(depth, SKY_DISTANCE_M) - fog_start_m, 0) (the sky counts as 1 km away;
+      rows without fog are left as they are);
     - rain: thin light streaks drawn in one cv2.polylines batch at positions drawn from `rng`
       (deterministic for a seeded generator; default seed 0), added at 35 % (RAIN_STREAK_ADD).
     """
@@ -341,11 +352,8 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
         fog_w = cv2.exp(x)
         fog_w *= np.float32(-lk.fog_strength)
         fog_w += np.float32(lk.fog_strength)  # strength * (1 - exp(-x))
-        row_w = fog_w.max(1)
-        if float(row_w.max()) > 0.5 / 255:
-            # rows without fog (weight 0: nearer than fog_start_m) blend to themselves
-            rows = np.flatnonzero(row_w > 0)
-            r0, r1 = int(rows[0]), int(rows[-1]) + 1
+        if float(fog_w.max()) > 0.5 / 255:
+            r0, r1 = _fog_rows(fog_w)
             fog_row = np.tile(np.asarray(lk.fog_rgb, np.float32).round().astype(np.uint8), w)
             fog_img = np.broadcast_to(fog_row, (r1 - r0, 3 * w)).reshape(r1 - r0, w, 3)
             out = out.copy() if out is rgb else out
