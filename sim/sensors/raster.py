@@ -18,7 +18,8 @@ Per camera:
    and are cached;
 3. the faces not hidden are filled in painter's order with `cv2.fillConvexPoly`; depth
    (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids come
-   from the same pass;
+   from the same pass (each only when asked for, depth also for fog; the wet-road sheen reads
+   the ground's classes only, before the faces);
 4. the weather (`sim.sensors.weather.Look`): the light is applied while drawing (ambient on
    every non-emissive colour, the sky gradient, wet-road darkening and horizon reflection, the
    ego's headlight beams at night, lamps always at full brightness), then `apply_look` runs
