@@ -38,7 +38,7 @@ import numpy as np
 from sim.sensors.camera import CameraSpec
 from sim.sensors.scene import FaceSet, GroundTexture, Scene, footprint_distance
 from sim.sensors.semantic import SemanticClass
-from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look
+from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look, fog_weight, has_fog
 from sim.sensors.weather import look as weather_look
 
 NEAR_M = 0.1
@@ -154,7 +154,7 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
 
 
 _LIGHT_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
-LIGHT_CACHE_SIZE = 12  # night light factors are big ((rows, W, 3) float32): two rigs' worth
+BIG_CACHE_SIZE = 12  # entries of caches of per-pixel arrays (night light, fog): two rigs
 
 
 def _night_light(spec: CameraSpec, sc: _SpecConst, gain: float) -> np.ndarray:
@@ -164,7 +164,7 @@ def _night_light(spec: CameraSpec, sc: _SpecConst, gain: float) -> np.ndarray:
     hit = _LIGHT_CACHE.get((spec, gain))
     if hit is None:
         f = cv2.cvtColor(gain + (1.0 - gain) * 0.85 * _beam(spec, sc), cv2.COLOR_GRAY2RGB)
-        hit = _remember(_LIGHT_CACHE, (spec, gain), f, LIGHT_CACHE_SIZE)
+        hit = _remember(_LIGHT_CACHE, (spec, gain), f, BIG_CACHE_SIZE)
     return hit
 
 
@@ -181,6 +181,21 @@ def _sheen(spec: CameraSpec, sc: _SpecConst, far_m: float) -> np.ndarray:
         d = sc.ground_depth[sc.row_ground:]
         a = np.clip((d - 4.0) / (0.5 * far_m - 4.0), 0.0, 1.0) * sc.ground_mask[sc.row_ground:]
         hit = _remember(_SHEEN_CACHE, (spec, far_m), np.sqrt(a).astype(np.float32))
+    return hit
+
+
+_FOG_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def _ground_fog(spec: CameraSpec, sc: _SpecConst, look: Look) -> np.ndarray:
+    """The fog weights (H, W) float32 (`fog_weight`) of the ground's depth (sky SKY_DEPTH_M),
+    cached per spec and fog (read-only)."""
+    key = (spec, look.fog_start_m, look.fog_distance_m, look.fog_strength)
+    hit = _FOG_CACHE.get(key)
+    if hit is None:
+        hit = fog_weight(sc.ground_depth, look)
+        hit.flags.writeable = False
+        _remember(_FOG_CACHE, key, hit, BIG_CACHE_SIZE)
     return hit
 
 
@@ -594,8 +609,7 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     K = sc.K
     w2c = world_to_camera(scene, spec)
     R, t = w2c[:3, :3], w2c[:3, 3]
-    fog = math.isfinite(look.fog_distance_m) and look.fog_strength > 0
-    want_depth = depth or fog
+    fog = has_fog(look)
     sheen = look.road_specular > 0
 
     # ---- faces (first: the ground skips the tiles that the largest faces will cover)
@@ -646,7 +660,9 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         np.copyto(rgb[r0:r1], sky[r0:r1], where=skyp[..., None])
         if sem is not None:
             sem[r0:r1][skyp] = SemanticClass.SKY
-    dep = sc.ground_depth.copy() if want_depth else None
+    dep = sc.ground_depth.copy() if depth else None
+    # without a depth image, fog weights are painted in its place (a weight per face)
+    fog_w = _ground_fog(spec, sc, look).copy() if fog and not depth else None
 
     # ---- painting
     if len(order):
@@ -662,10 +678,14 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         if dep is not None:
             for q, d in zip(polys, pr.depth[order].tolist(), strict=True):
                 fill(dep, q, d, cv2.LINE_8, SHIFT)
+        if fog_w is not None:  # (a depth image holds float32 depths)
+            fw = fog_weight(pr.depth[order].astype(np.float32), look)
+            for q, v in zip(polys, fw.tolist(), strict=True):
+                fill(fog_w, q, v, cv2.LINE_8, SHIFT)
         if semantic:  # (the sheen only reads the ground's classes, before the faces)
             for q, cl in zip(polys, fs.cls[face].tolist(), strict=True):
                 fill(sem, q, cl, cv2.LINE_8, SHIFT)
-    rgb = apply_look(rgb, dep if fog else None, look, rng)
+    rgb = apply_look(rgb, dep if fog else None, look, rng, fog_w=fog_w)
     return CameraImage(rgb, dep if depth else None, sem if semantic else None)
 
 

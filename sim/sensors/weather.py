@@ -318,14 +318,37 @@ def _fog_rows(fog_w: np.ndarray) -> tuple[int, int]:
     return int(rows[0]), int(rows[-1]) + 1
 
 
+def has_fog(lk: Look) -> bool:
+    """Whether `apply_look` fogs images of `lk` (given their depth or fog weights)."""
+    return math.isfinite(lk.fog_distance_m) and lk.fog_strength > 0
+
+
+def fog_weight(depth: np.ndarray, lk: Look) -> np.ndarray:
+    """The fog weights float32 (0 .. fog_strength, the shape of depth) of depths m: fog_strength
+    (1 - exp(-x / fog_distance_m)), x = max(min(depth, SKY_DISTANCE_M) - fog_start_m, 0) (the
+    sky counts as 1 km away). Elementwise, so the weight of a depth does not depend on the
+    array it is in (the rasteriser paints faces' weights)."""
+    x = np.subtract(depth, np.float32(lk.fog_start_m), dtype=np.float32)
+    np.clip(x, 0.0, np.float32(max(SKY_DISTANCE_M - lk.fog_start_m, 0.0)), out=x)
+    x *= np.float32(-1.0 / lk.fog_distance_m)
+    if x.size == 0:
+        return x
+    fog_w = cv2.exp(np.atleast_2d(x)).reshape(x.shape)
+    fog_w *= np.float32(-lk.fog_strength)
+    fog_w += np.float32(lk.fog_strength)  # strength * (1 - exp(-x))
+    return fog_w
+
+
 def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
-               rng: np.random.Generator | None = None) -> np.ndarray:
+               rng: np.random.Generator | None = None, *,
+               fog_w: np.ndarray | None = None) -> np.ndarray:
     """The post pass of `lk` on a rendered image (the rasteriser already applied the light:
     ambient, sky, road, lamps); returns the (H, W, 3) uint8 RGB result (`rgb` itself when
     nothing applies, a new array otherwise).
 
     rgb (H, W, 3) uint8 RGB; depth (H, W) float m along the view (the sky SKY_DISTANCE_M or
-    more; None: no fog). In order, each once:
+    more; None: no fog, unless fog_w (H, W) float32 gives the fog weights (`fog_weight`) in
+    its place). In order, each once:
     - tint: sun_tint_rgb per channel, via a lookup table (skipped when white);
     - fog: pixel = lerp(pixel, fog colour, fog_strength (1 - exp(-x / fog_distance_m))),
       x = max(min(depth, SKY_DISTANCE_M) - fog_start_m, 0) (the sky counts as 1 km away;
@@ -342,16 +365,12 @@ def apply_look(rgb: np.ndarray, depth: np.ndarray | None, lk: Look,
         lut = np.clip(np.arange(256, dtype=np.float32)[:, None] * mult[None], 0, 255)
         out = cv2.LUT(rgb, lut.astype(np.uint8).reshape(1, 256, 3))
 
-    if depth is not None and math.isfinite(lk.fog_distance_m) and lk.fog_strength > 0:
-        if depth.shape != (h, w):
-            raise ValueError(f"apply_look: depth shape {depth.shape} != image {(h, w)}")
-        # Depths beyond SKY_DISTANCE_M (the sky: inf) count as that far.
-        x = np.subtract(depth, np.float32(lk.fog_start_m), dtype=np.float32)
-        np.clip(x, 0.0, np.float32(max(SKY_DISTANCE_M - lk.fog_start_m, 0.0)), out=x)
-        x *= np.float32(-1.0 / lk.fog_distance_m)
-        fog_w = cv2.exp(x)
-        fog_w *= np.float32(-lk.fog_strength)
-        fog_w += np.float32(lk.fog_strength)  # strength * (1 - exp(-x))
+    if (depth is not None or fog_w is not None) and has_fog(lk):
+        given = depth if fog_w is None else fog_w
+        if given.shape != (h, w):
+            raise ValueError(f"apply_look: depth / fog weights shape {given.shape} != image "
+                             f"{(h, w)}")
+        fog_w = fog_weight(depth, lk) if fog_w is None else fog_w
         if float(fog_w.max()) > 0.5 / 255:
             r0, r1 = _fog_rows(fog_w)
             fog_row = np.tile(np.asarray(lk.fog_rgb, np.float32).round().astype(np.uint8), w)
@@ -386,6 +405,6 @@ def with_fields(weather: Weather, **changes: float) -> Weather:
     return replace(weather, **changes)
 
 
-__all__ = ["DEFAULT_LOOK", "PRESETS", "RANGES", "Look", "Weather", "apply_look", "interpolate",
-           "keyframes_from_xml", "look", "time_of_day", "weather_at", "weather_from_name",
-           "with_fields"]
+__all__ = ["DEFAULT_LOOK", "PRESETS", "RANGES", "Look", "Weather", "apply_look", "fog_weight",
+           "has_fog", "interpolate", "keyframes_from_xml", "look", "time_of_day", "weather_at",
+           "weather_from_name", "with_fields"]
