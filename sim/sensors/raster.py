@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -529,6 +530,22 @@ def _shifted(M: np.ndarray, x0: np.ndarray, y0: np.ndarray) -> np.ndarray:
     return out
 
 
+_SCRATCH = threading.local()  # per thread: {(H, W): (H, W, 4) uint8 image}
+
+
+def _scratch(h: int, w: int) -> np.ndarray:
+    """A (h, w, 4) uint8 scratch image for the ground's RGBA warps, kept between calls of this
+    thread (a fresh one per camera costs page faults once the allocator returns it to the
+    OS); a few sizes."""
+    bufs = getattr(_SCRATCH, "bufs", None)
+    if bufs is None:
+        bufs = _SCRATCH.bufs = {}
+    hit = bufs.get((h, w))
+    if hit is None:
+        hit = _remember(bufs, (h, w), np.empty((h, w, 4), np.uint8), 4)
+    return hit
+
+
 def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
                 covered: np.ndarray, gain: float, rgb: np.ndarray,
                 sem: np.ndarray | None) -> None:
@@ -564,7 +581,7 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
     m_rgb = _shifted(to_tex[np.maximum(at[:, 0], 0)], at[:, 3], at[:, 1])  # (sky: unused)
     if sem is not None:
         m_sem = _shifted(to_tex[np.zeros(len(at), np.int64)], at[:, 3], at[:, 1])
-    scratch = np.empty((*rgb.shape[:2], 4), np.uint8)
+    scratch = _scratch(*rgb.shape[:2])
     for i, (level, r0, r1, x0, x1) in enumerate(blocks):
         if level == SKY_LEVEL:
             rgb[r0:r1, x0:x1] = sky[r0:r1, x0:x1]
