@@ -155,7 +155,8 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
 
 
 _LIGHT_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
-BIG_CACHE_SIZE = 12  # entries of caches of per-pixel arrays (night light, fog): two rigs
+BIG_CACHE_SIZE = 12  # entries of caches of per-pixel arrays (night light, fog): two rigs'
+# worth (an entry: 1-1.6 MB at 704x384, 6-9 MB at 1600x900)
 
 
 def _night_light(spec: CameraSpec, sc: _SpecConst, gain: float) -> np.ndarray:
