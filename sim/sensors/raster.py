@@ -18,7 +18,8 @@ Per camera:
    and are cached;
 3. the faces not hidden are filled in painter's order with `cv2.fillConvexPoly`; depth
    (optical z, m; ground analytic, faces their mean z; sky SKY_DEPTH_M) and semantic ids come
-   from the same pass;
+   from the same pass (each only when asked for, depth also for fog; the wet-road sheen reads
+   the ground's classes only, before the faces);
 4. the weather (`sim.sensors.weather.Look`): the light is applied while drawing (ambient on
    every non-emissive colour, the sky gradient, wet-road darkening and horizon reflection, the
    ego's headlight beams at night, lamps always at full brightness), then `apply_look` runs
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -37,7 +39,7 @@ import numpy as np
 from sim.sensors.camera import CameraSpec
 from sim.sensors.scene import FaceSet, GroundTexture, Scene, footprint_distance
 from sim.sensors.semantic import SemanticClass
-from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look
+from sim.sensors.weather import DEFAULT_LOOK, Look, Weather, apply_look, fog_weight, has_fog
 from sim.sensors.weather import look as weather_look
 
 NEAR_M = 0.1
@@ -82,9 +84,10 @@ _SPEC_CACHE: dict[tuple[CameraSpec, float], _SpecConst] = {}
 _SKY_CACHE: dict[tuple, np.ndarray] = {}
 
 
-def _remember(cache: dict, key, value):
-    """Store in a small insertion-ordered cache, dropping the oldest entry when full."""
-    if len(cache) >= CACHE_SIZE:
+def _remember(cache: dict, key, value, size: int = CACHE_SIZE):
+    """Store in a small insertion-ordered cache of `size` entries, dropping the oldest entry
+    when full."""
+    if len(cache) >= size:
         cache.pop(next(iter(cache)))
     cache[key] = value
     return value
@@ -151,6 +154,22 @@ def _beam(spec: CameraSpec, sc: _SpecConst) -> np.ndarray:
     return _remember(_BEAM_CACHE, spec, b.astype(np.float32))
 
 
+_LIGHT_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
+BIG_CACHE_SIZE = 12  # entries of caches of per-pixel arrays (night light, fog): two rigs'
+# worth (an entry: 1-1.6 MB at 704x384, 6-9 MB at 1600x900)
+
+
+def _night_light(spec: CameraSpec, sc: _SpecConst, gain: float) -> np.ndarray:
+    """The ground's light factor at night on the ground rows (rows row_ground.., W, 3) float32:
+    gain (<= 1) + (1 - gain) 0.85 beam (`_beam`), spread to the 3 channels (numpy
+    broadcasting over a last axis of 3 is ~3x slower); cached per (spec, gain)."""
+    hit = _LIGHT_CACHE.get((spec, gain))
+    if hit is None:
+        f = cv2.cvtColor(gain + (1.0 - gain) * 0.85 * _beam(spec, sc), cv2.COLOR_GRAY2RGB)
+        hit = _remember(_LIGHT_CACHE, (spec, gain), f, BIG_CACHE_SIZE)
+    return hit
+
+
 _SHEEN_CACHE: dict[tuple[CameraSpec, float], np.ndarray] = {}
 ROAD_CLASSES = (SemanticClass.ROAD, SemanticClass.ROADLINE)
 _ROAD_LUT = np.isin(np.arange(256), ROAD_CLASSES).astype(np.float32)  # class id -> 1 on roads
@@ -164,6 +183,21 @@ def _sheen(spec: CameraSpec, sc: _SpecConst, far_m: float) -> np.ndarray:
         d = sc.ground_depth[sc.row_ground:]
         a = np.clip((d - 4.0) / (0.5 * far_m - 4.0), 0.0, 1.0) * sc.ground_mask[sc.row_ground:]
         hit = _remember(_SHEEN_CACHE, (spec, far_m), np.sqrt(a).astype(np.float32))
+    return hit
+
+
+_FOG_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def _ground_fog(spec: CameraSpec, sc: _SpecConst, look: Look) -> np.ndarray:
+    """The fog weights (H, W) float32 (`fog_weight`) of the ground's depth (sky SKY_DEPTH_M),
+    cached per spec and fog (read-only)."""
+    key = (spec, look.fog_start_m, look.fog_distance_m, look.fog_strength)
+    hit = _FOG_CACHE.get(key)
+    if hit is None:
+        hit = fog_weight(sc.ground_depth, look)
+        hit.flags.writeable = False
+        _remember(_FOG_CACHE, key, hit, BIG_CACHE_SIZE)
     return hit
 
 
@@ -241,11 +275,7 @@ def _extrinsics(spec: CameraSpec) -> np.ndarray:
 
 def world_to_camera(scene: Scene, spec: CameraSpec) -> np.ndarray:
     """(4, 4) world -> camera optical frame for this scene's ego pose."""
-    e2w = scene.ego_to_world()  # rigid: its inverse is the transpose and a shift
-    w2e = np.eye(4)
-    w2e[:3, :3] = e2w[:3, :3].T
-    w2e[:3, 3] = -w2e[:3, :3] @ e2w[:3, 3]
-    return _extrinsics(spec) @ w2e
+    return _extrinsics(spec) @ scene.world_to_ego
 
 
 def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray, W: int,
@@ -501,6 +531,22 @@ def _shifted(M: np.ndarray, x0: np.ndarray, y0: np.ndarray) -> np.ndarray:
     return out
 
 
+_SCRATCH = threading.local()  # per thread: {(H, W): (H, W, 4) uint8 image}
+
+
+def _scratch(h: int, w: int) -> np.ndarray:
+    """A (h, w, 4) uint8 scratch image for the ground's RGBA warps, kept between calls of this
+    thread (a fresh one per camera costs page faults once the allocator returns it to the
+    OS); a few sizes."""
+    bufs = getattr(_SCRATCH, "bufs", None)
+    if bufs is None:
+        bufs = _SCRATCH.bufs = {}
+    hit = bufs.get((h, w))
+    if hit is None:
+        hit = _remember(bufs, (h, w), np.empty((h, w, 4), np.uint8), 4)
+    return hit
+
+
 def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
                 covered: np.ndarray, gain: float, rgb: np.ndarray,
                 sem: np.ndarray | None) -> None:
@@ -536,7 +582,7 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
     m_rgb = _shifted(to_tex[np.maximum(at[:, 0], 0)], at[:, 3], at[:, 1])  # (sky: unused)
     if sem is not None:
         m_sem = _shifted(to_tex[np.zeros(len(at), np.int64)], at[:, 3], at[:, 1])
-    scratch = np.empty((*rgb.shape[:2], 4), np.uint8)
+    scratch = _scratch(*rgb.shape[:2])
     for i, (level, r0, r1, x0, x1) in enumerate(blocks):
         if level == SKY_LEVEL:
             rgb[r0:r1, x0:x1] = sky[r0:r1, x0:x1]
@@ -550,6 +596,16 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
         if sem is not None:
             cv2.warpPerspective(tex.semantic, m_sem[i], (x1 - x0, r1 - r0),
                                 dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
+
+
+def _polygons(pr: ProjectedFaces, order: np.ndarray) -> list[np.ndarray]:
+    """The polygons (nv, 2) int32 of the faces `order` (n,) of pr, in that order: views of
+    pr.pts, most of them quads (taken in one go)."""
+    pts, nv = pr.pts[order], pr.nv[order]
+    polys = list(pts[:, :4])
+    for i in np.flatnonzero(nv != 4).tolist():
+        polys[i] = pts[i, : nv[i]]
+    return polys
 
 
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
@@ -571,8 +627,7 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     K = sc.K
     w2c = world_to_camera(scene, spec)
     R, t = w2c[:3, :3], w2c[:3, 3]
-    fog = math.isfinite(look.fog_distance_m) and look.fog_strength > 0
-    want_depth = depth or fog
+    fog = has_fog(look)
     sheen = look.road_specular > 0
 
     # ---- faces (first: the ground skips the tiles that the largest faces will cover)
@@ -597,18 +652,23 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     g = rgb[sc.row_ground:]
     # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
     # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
+    # The image is made float32 by numpy first: OpenCV's uint8 -> float32 arithmetic
+    # (dtype=CV_32F) is several times slower than the conversion plus float32 arithmetic.
     if look.night:  # the ego's headlight beams on the ground: gain <= 1, so the light
         # factor gain + (1 - gain) 0.85 beam stays below 1 and the product within 0..255
-        f = cv2.cvtColor(gain + (1.0 - gain) * 0.85 * _beam(spec, sc), cv2.COLOR_GRAY2RGB)
-        np.copyto(g, cv2.multiply(g, f, dtype=cv2.CV_32F), casting="unsafe")
+        lit = g.astype(np.float32)
+        cv2.multiply(lit, _night_light(spec, sc, gain), dst=lit)
+        np.copyto(g, lit, casting="unsafe")
     if sheen:  # the wet road mirrors the horizon sky, more at grazing angles:
         # lit + a (sky - lit), computed as lit - a (lit - sky) (the same float32 result)
         a = _sheen(spec, sc, far_m) * np.float32(0.6 * look.road_specular)
         a *= cv2.LUT(sem[sc.row_ground:], _ROAD_LUT)
         sky_rgb = (*np.asarray(look.sky_bottom_rgb, np.float32).tolist(), 0.0)
-        d = cv2.subtract(g, sky_rgb, dtype=cv2.CV_32F)
-        d *= cv2.cvtColor(a, cv2.COLOR_GRAY2RGB)
-        np.copyto(g, cv2.subtract(g, d, dtype=cv2.CV_32F), casting="unsafe")
+        lit = g.astype(np.float32)
+        d = cv2.subtract(lit, sky_rgb)
+        cv2.multiply(d, cv2.cvtColor(a, cv2.COLOR_GRAY2RGB), dst=d)
+        cv2.subtract(lit, d, dst=lit)
+        np.copyto(g, lit, casting="unsafe")
     h0, h1 = sc.haze_rows
     if h1 > h0:  # ground rows: the sky image there is the horizon colour
         cv2.blendLinear(rgb[h0:h1], sky[h0:h1], *sc.haze_weights, dst=rgb[h0:h1])
@@ -618,11 +678,13 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         np.copyto(rgb[r0:r1], sky[r0:r1], where=skyp[..., None])
         if sem is not None:
             sem[r0:r1][skyp] = SemanticClass.SKY
-    dep = sc.ground_depth.copy() if want_depth else None
+    dep = sc.ground_depth.copy() if depth else None
+    # without a depth image, fog weights are painted in its place (a weight per face)
+    fog_w = _ground_fog(spec, sc, look).copy() if fog and not depth else None
 
     # ---- painting
     if len(order):
-        polys = [pr.pts[i, :n] for i, n in zip(order.tolist(), pr.nv[order].tolist(), strict=True)]
+        polys = _polygons(pr, order)
         face = pr.face[order]
         cols = fs.rgb[face]
         if look.ambient != 1.0:
@@ -634,10 +696,14 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
         if dep is not None:
             for q, d in zip(polys, pr.depth[order].tolist(), strict=True):
                 fill(dep, q, d, cv2.LINE_8, SHIFT)
-        if sem is not None:
+        if fog_w is not None:  # (a depth image holds float32 depths)
+            fw = fog_weight(pr.depth[order].astype(np.float32), look)
+            for q, v in zip(polys, fw.tolist(), strict=True):
+                fill(fog_w, q, v, cv2.LINE_8, SHIFT)
+        if semantic:  # (the sheen only reads the ground's classes, before the faces)
             for q, cl in zip(polys, fs.cls[face].tolist(), strict=True):
                 fill(sem, q, cl, cv2.LINE_8, SHIFT)
-    rgb = apply_look(rgb, dep if fog else None, look, rng)
+    rgb = apply_look(rgb, dep if fog else None, look, rng, fog_w=fog_w)
     return CameraImage(rgb, dep if depth else None, sem if semantic else None)
 
 
