@@ -104,14 +104,17 @@ def boxes_overlap(ca: np.ndarray, ha: np.ndarray, la: float | np.ndarray, wa: fl
                   cb: np.ndarray, hb: np.ndarray, lb: float | np.ndarray,
                   wb: float | np.ndarray) -> np.ndarray:
     """Separating-axis test between oriented boxes A (centers (..., 2), headings (...,), lengths
-    la, widths wa m) and B, everything broadcasting over the leading shapes. Returns bool."""
-    d = cb - ca
-    out = np.ones(np.broadcast(ha, hb).shape, bool)
-    for h in (ha, hb):
-        for axis_h in (h, h + np.pi / 2):
-            ux, uy = np.cos(axis_h), np.sin(axis_h)
-            dist = np.abs(d[..., 0] * ux + d[..., 1] * uy)
-            ra = la / 2 * np.abs(np.cos(ha - axis_h)) + wa / 2 * np.abs(np.sin(ha - axis_h))
-            rb = lb / 2 * np.abs(np.cos(hb - axis_h)) + wb / 2 * np.abs(np.sin(hb - axis_h))
-            out &= dist <= ra + rb
-    return out
+    la, widths wa m) and B, everything broadcasting over the leading shapes. Returns bool.
+
+    On each box's two axes, the centre distance is compared with the sum of the two boxes'
+    half extents along it; |cos| and |sin| of the relative heading give B's extent along A's
+    axes and A's along B's."""
+    dx, dy = cb[..., 0] - ca[..., 0], cb[..., 1] - ca[..., 1]
+    cos_a, sin_a, cos_b, sin_b = np.cos(ha), np.sin(ha), np.cos(hb), np.sin(hb)
+    c = np.abs(cos_a * cos_b + sin_a * sin_b)  # |cos(hb - ha)|
+    s = np.abs(cos_a * sin_b - sin_a * cos_b)  # |sin(hb - ha)|
+    la2, wa2, lb2, wb2 = la / 2, wa / 2, lb / 2, wb / 2
+    return ((np.abs(dx * cos_a + dy * sin_a) <= la2 + lb2 * c + wb2 * s)
+            & (np.abs(dy * cos_a - dx * sin_a) <= wa2 + lb2 * s + wb2 * c)
+            & (np.abs(dx * cos_b + dy * sin_b) <= lb2 + la2 * c + wa2 * s)
+            & (np.abs(dy * cos_b - dx * sin_b) <= wb2 + la2 * s + wa2 * c))
