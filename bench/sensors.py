@@ -1,7 +1,9 @@
 """Sensor speed on the standard scene of bench/sim_step.py (urban 3x3, 60 vehicles, 30
 pedestrians, the ego on a route, ~100 steps in): all six cameras (RGB) at 704x384 and at
 1600x900 (ClearNoon: the default Look, with its light haze post pass), the default 32-channel
-LiDAR (`scan_world`) and the top-down BEV (400x400). Medians over repetitions, one core.
+LiDAR (`scan_world`) and the top-down BEV (400x400). The cameras are timed as datasets render
+them: one `render_rig` call for the six (their faces projected in one pass, then each camera
+drawn). Medians over repetitions, one core.
 Prints one JSON object as its last line: cams6_704x384_ms, cams6_1600x900_ms, lidar_ms,
 bev_ms, plus context: scene_ms (the per-frame
 snapshot all cameras share), the six cameras with depth and semantics too, without
@@ -25,9 +27,9 @@ import numpy as np
 
 from sim.sensors.camera import rig
 from sim.sensors.lidar import LidarSpec, scan_world
-from sim.sensors.raster import render_camera
+from sim.sensors.raster import render_rig
 from sim.sensors.scene import Scene
-from sim.sensors.weather import PRESETS, look
+from sim.sensors.weather import PRESETS
 from sim.standard import standard_world
 from sim.topdown import TopDownRenderer, View
 
@@ -58,13 +60,11 @@ def main() -> None:
     small, big = rig(704, 384), rig(1600, 900)
 
     def cams(specs, **kw):
-        return lambda: [render_camera(scene, sp, depth=False, semantic=False, **kw)
-                        for sp in specs]
+        return lambda: render_rig(scene, specs, depth=False, semantic=False, **kw)
 
     def cams_in(name: str):  # RGB under a weather preset (its light, fog, rain), as datasets
-        lk = look(PRESETS[name])
-        return lambda: [render_camera(scene, sp, lk, rng=np.random.default_rng(0), depth=False,
-                                      semantic=False) for sp in small]
+        return lambda: render_rig(scene, small, PRESETS[name], np.random.default_rng(0),
+                                  depth=False, semantic=False)
 
     td = TopDownRenderer(world.map)
     lidar = LidarSpec(channels=32)
@@ -75,7 +75,7 @@ def main() -> None:
         "lidar_ms": lambda: scan_world(world, lidar),
         "bev_ms": lambda: td.render_world(world, view),
         "scene_ms": lambda: Scene.from_world(world),
-        "cams6_704x384_rgb_depth_sem_ms": lambda: [render_camera(scene, sp) for sp in small],
+        "cams6_704x384_rgb_depth_sem_ms": lambda: render_rig(scene, small),
         "cams6_704x384_no_aa_ms": cams(small, antialias=False),
         "cams6_704x384_hardrainnoon_ms": cams_in("HardRainNoon"),
         "cams6_704x384_clearnight_ms": cams_in("ClearNight"),

@@ -1,14 +1,16 @@
 """The camera rasteriser: a pure function of a `Scene` and a `CameraSpec`.
 
-Per camera:
-1. faces (boxes' quads, lamp and sign octagons): one vectorised pass transforms every face of
-   the scene into the camera frame, drops back faces and faces outside the frustum or beyond
-   `far_m`, clips the few that cross the near plane (z = NEAR_M, Sutherland-Hodgman) or leave a
-   wide guard band, projects them, and orders them far to near (painter's order by each
-   object's footprint distance, then by part rank); the largest ones (`Occluders`) then mark
-   what painting will cover completely: the faces painted before them that they hide
-   (`hidden_faces`: most of a street's facades and what stands behind them) and the sky and
-   ground tiles (TILE_PX blocks) under them;
+`render_rig` renders several cameras of one frame (`render_camera`: one), in two stages: the
+faces of all cameras first (`painted_faces`), then each camera's drawing (`_draw`). Per camera:
+1. faces (boxes' quads, lamp and sign octagons): one vectorised pass for all the cameras
+   (`_project_faces`: each camera's front faces of its visible groups transformed into its
+   frame, then every test on the faces of all cameras together) drops faces outside the
+   frustum or beyond `far_m`, clips the few that cross the near plane (z = NEAR_M,
+   Sutherland-Hodgman) or leave a wide guard band, projects them; each camera orders its
+   faces far to near (painter's order by each object's footprint distance, then by part
+   rank); the largest ones (`Occluders`) then mark what painting will cover completely: the
+   faces painted before them that they hide (`hidden_faces`: most of a street's facades and
+   what stands behind them) and the sky and ground tiles (TILE_PX blocks) under them;
 2. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
    is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
    distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient)
@@ -307,55 +309,84 @@ class ProjectedFaces:
     area: np.ndarray
 
 
-def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray, K: np.ndarray,
-                   W: int, H: int, far_m: float, min_area_px: float, gvis: np.ndarray,
-                   detail_m: float) -> ProjectedFaces:
-    """The faces of `fs` in visible groups (gvis (G,) bool) that face the camera, touch the
+@dataclass(frozen=True)
+class _View:
+    """One camera's geometry for a frame: R (3, 3), t (3,) world -> camera optical frame;
+    cam_w (3,) its centre in the world, m; K (3, 3) intrinsics; W, H px; gvis (G,) bool the
+    groups whose bounding spheres touch its frustum (`_visible_groups`)."""
+
+    R: np.ndarray
+    t: np.ndarray
+    cam_w: np.ndarray
+    K: np.ndarray
+    W: int
+    H: int
+    gvis: np.ndarray
+
+
+def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: float,
+                   detail_m: float) -> list[ProjectedFaces]:
+    """Per view, the faces of `fs` in its visible groups that face the camera, touch the
     frustum and are big and near enough, projected (clipped at the near plane and the guard
-    band where they cross it). Works vertex-major ((3, k, n) camera-frame x, y, z and (2, k, n)
+    band where they cross it). The views' faces are concatenated (camera after camera) so
+    that every test after the per-view transform runs once for all of them, with per-face
+    camera constants. Works vertex-major ((3, k, n) camera-frame x, y, z and (2, k, n)
     pixel u, v arrays), so that reductions over a face's k vertices run over one axis and
     each filter is one `take` of the last axis."""
     k = fs.verts.shape[1]
-    idx = np.flatnonzero(gvis[fs.group])
-    idx = idx[fs.normal[idx] @ cam_w > fs.offset[idx]]
+    idxs = []
+    for v in views:
+        i = np.flatnonzero(v.gvis[fs.group])
+        idxs.append(i[fs.normal[i] @ v.cam_w > fs.offset[i]])
+    lens = [len(i) for i in idxs]
+    ends = np.cumsum(lens)
+    idx = np.concatenate(idxs)
+    cam = np.repeat(np.arange(len(views)), lens)  # (n,) view of each face
     vt = fs.verts.take(idx, 0).transpose(1, 0, 2)  # (k, n, 3)
     c = np.empty((3, k, len(idx)))  # camera frame x, y, z
-    for j in range(3):
-        np.matmul(vt, R[j], out=c[j])
-    c += t[:, None, None]
+    for v, s0, s1 in zip(views, (ends - lens).tolist(), ends.tolist(), strict=True):
+        for j in range(3):
+            np.matmul(vt[:, s0:s1], v.R[j], out=c[j, :, s0:s1])
+        c[:, :, s0:s1] += v.t[:, None, None]
     x, y, z = c
+    # per view constants, per face: frustum slopes, focal lengths, principal points, centres
+    const = np.array([[(v.W / 2 + 2) / v.K[0, 0], (v.H / 2 + 2) / v.K[1, 1], v.K[0, 0],
+                       v.K[1, 1], v.K[0, 2], v.K[1, 2], v.W / 2, v.H / 2] for v in views])
+    sx, sy, fx, fy, cx, cy, hw, hh = const.T[:, cam]
     # culled when all its vertices are out beyond the same frustum plane
-    zx, zy = z * ((W / 2 + 2) / K[0, 0]), z * ((H / 2 + 2) / K[1, 1])
+    zx, zy = z * sx, z * sy
     z_lo = z.min(0)
     keep = np.flatnonzero((z.max(0) >= NEAR_M) & (z_lo <= far_m) & ((x - zx).min(0) <= 0.0)
                           & ((x + zx).max(0) >= 0.0) & ((y - zy).min(0) <= 0.0)
                           & ((y + zy).max(0) >= 0.0))
-    idx, c, near = idx[keep], c.take(keep, 2), z_lo[keep] < NEAR_M
-    f = K[[0, 1], [0, 1]][:, None, None]
-    uv = c[:2] * (f / np.maximum(c[2], NEAR_M)) + K[:2, 2][:, None, None]  # (2, k, n) px
+    idx, cam, c, near = idx[keep], cam[keep], c.take(keep, 2), z_lo[keep] < NEAR_M
+    fx, fy, cx, cy, hw, hh = fx[keep], fy[keep], cx[keep], cy[keep], hw[keep], hh[keep]
+    uv = c[:2] * (np.stack([fx, fy])[:, None] / np.maximum(c[2], NEAR_M))
+    uv += np.stack([cx, cy])[:, None]  # (2, k, n) px
     depth = c[2].sum(0) / k
     box = np.empty((4, len(idx)))  # rows u min, u max, v min, v max
     uv.min(1, out=box[0::2])
     uv.max(1, out=box[1::2])
-    bad = near | (np.abs(box - [[W / 2], [W / 2], [H / 2], [H / 2]]) > GUARD).any(0)
+    bad = near | (np.abs(box - np.stack([hw, hw, hh, hh])) > GUARD).any(0)
     # drop faces smaller than min_area_px (lamps: a tenth of it) unless they need clipping
     u, w = uv
     area = 0.5 * np.abs((u[:-1] * w[1:] - u[1:] * w[:-1]).sum(0) + u[-1] * w[0] - u[0] * w[-1])
     ok = bad | (area >= np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px))
     ok &= ~fs.detail[idx] | (depth < detail_m)
     ok = np.flatnonzero(ok)
-    idx, depth, bad, box, area = idx[ok], depth[ok], bad[ok], box.take(ok, 1), area[ok]
+    idx, cam, depth, bad, box, area = (idx[ok], cam[ok], depth[ok], bad[ok], box.take(ok, 1),
+                                       area[ok])
     fix = float(1 << SHIFT)
     nv = fs.nverts[idx].astype(np.int64)
     clipped: dict[int, np.ndarray] = {}
-    lo, hi = [W / 2 - GUARD, H / 2 - GUARD], [W / 2 + GUARD, H / 2 + GUARD]
-    fx, fy, cx, cy = K[[0, 1, 0, 1], [0, 1, 2, 2]].tolist()
     for i in np.flatnonzero(bad).tolist():
         p = c[:, : nv[i], ok[i]]
         p = _clip(p.T.tolist(), (p[2] - NEAR_M).tolist())
         if len(p) >= 3:
             depth[i] = np.mean([v[2] for v in p])
-            p = _clip_rect([[fx * x / z + cx, fy * y / z + cy] for x, y, z in p], lo, hi)
+            fxi, fyi, cxi, cyi, hwi, hhi = const[cam[i], 2:].tolist()
+            p = _clip_rect([[fxi * x / z + cxi, fyi * y / z + cyi] for x, y, z in p],
+                           [hwi - GUARD, hhi - GUARD], [hwi + GUARD, hhi + GUARD])
         if len(p) >= 3:
             us, vs = [v[0] for v in p], [v[1] for v in p]
             box[:, i] = min(us), max(us), min(vs), max(vs)
@@ -371,11 +402,14 @@ def _project_faces(fs: FaceSet, R: np.ndarray, t: np.ndarray, cam_w: np.ndarray,
         if len(q):
             pts[i, : len(q)] = q
             pts[i, len(q):] = pts[i, len(q) - 1]
-    if clipped and (nv < 3).any():
-        drawn = np.flatnonzero(nv >= 3)
-        return ProjectedFaces(idx[drawn], pts[drawn], nv[drawn], depth[drawn], box[:, drawn],
-                              area[drawn])
-    return ProjectedFaces(idx, pts, nv, depth, box, area)
+    drawn = nv >= 3
+    ends = np.searchsorted(cam, np.arange(len(views)), "right").tolist()
+    out = []
+    for s0, s1 in zip([0, *ends[:-1]], ends, strict=True):
+        d = s0 + np.flatnonzero(drawn[s0:s1])
+        Pc = max([k] + [len(clipped[i]) for i in range(s0, s1) if i in clipped])
+        out.append(ProjectedFaces(idx[d], pts[d, :Pc], nv[d], depth[d], box[:, d], area[d]))
+    return out
 
 
 OCCLUDERS = 16  # the largest drawn faces a camera tests every earlier face against
@@ -495,23 +529,28 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
     return key
 
 
-def painted_faces(scene: Scene, spec: CameraSpec, w2c: np.ndarray, far_m: float,
-                  min_area_px: float, detail_m: float) -> tuple[ProjectedFaces, np.ndarray]:
-    """The faces a camera with world -> camera transform w2c (4, 4) paints (see
-    `render_camera` for far_m, min_area_px and detail_m) and their painter's order (n,):
-    far to near by group (`painter_keys`), then by rank inside a group."""
-    W, H = spec.width, spec.height
-    R, t = w2c[:3, :3], w2c[:3, 3]
-    cam_w = -R.T @ t
-    K = _spec_const(spec, far_m).K
+def painted_faces(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], far_m: float,
+                  min_area_px: float, detail_m: float) -> list[tuple[ProjectedFaces, np.ndarray]]:
+    """Per camera of `specs`, the faces it paints (see `render_camera` for far_m, min_area_px
+    and detail_m; projected for all cameras in one `_project_faces` pass) and their painter's
+    order (n,): far to near by group (`painter_keys`), then by rank inside a group."""
+    views = []
+    for spec in specs:
+        w2c = world_to_camera(scene, spec)
+        R, t = w2c[:3, :3], w2c[:3, 3]
+        K = _spec_const(spec, far_m).K
+        gvis = _visible_groups(scene.groups.sphere, R, t, K, spec.width, spec.height, far_m)
+        views.append(_View(R, t, -R.T @ t, K, spec.width, spec.height, gvis))
     fs = scene.faces
-    gvis = _visible_groups(scene.groups.sphere, R, t, K, W, H, far_m)
-    pr = _project_faces(fs, R, t, cam_w, K, W, H, far_m, min_area_px, gvis, detail_m)
-    fg = fs.group[pr.face]
-    drawn = np.zeros(len(scene.groups), bool)
-    drawn[fg] = True
-    gkey = painter_keys(scene.groups, cam_w[:2], np.flatnonzero(drawn))
-    return pr, np.lexsort((fs.rank[pr.face], -gkey[fg]))
+    out = []
+    for v, pr in zip(views, _project_faces(fs, views, far_m, min_area_px, detail_m),
+                     strict=True):
+        fg = fs.group[pr.face]
+        drawn = np.zeros(len(scene.groups), bool)
+        drawn[fg] = True
+        gkey = painter_keys(scene.groups, v.cam_w[:2], np.flatnonzero(drawn))
+        out.append((pr, np.lexsort((fs.rank[pr.face], -gkey[fg]))))
+    return out
 
 
 # Beyond the texture the ground is terrain: its margin is terrain, replicated. (OpenCV 5.1's
@@ -621,7 +660,29 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
     (lamps: a tenth of it); detail_m: detail faces (chassis, vehicle lamps, tree tops) farther
     than this are skipped (not at night); antialias: anti-aliased face edges (slower).
     """
-    look = look or DEFAULT_LOOK
+    return _render(scene, [spec], look or DEFAULT_LOOK, rng, depth=depth, semantic=semantic,
+                   far_m=far_m, antialias=antialias, min_area_px=min_area_px,
+                   detail_m=detail_m)[0]
+
+
+def _render(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], look: Look,
+            rng: np.random.Generator | None, *, depth: bool = True, semantic: bool = True,
+            far_m: float = 120.0, antialias: bool = True, min_area_px: float = 1.5,
+            detail_m: float = 35.0) -> list[CameraImage]:
+    """Render the cameras `specs` (see `render_camera`): the faces of all of them first
+    (`painted_faces`, one geometry pass), then each camera's drawing (`_draw`), in order."""
+    painted = painted_faces(scene, specs, far_m, min_area_px,
+                            math.inf if look.night else detail_m)
+    return [_draw(scene, spec, look, pr, order, rng, depth, semantic, far_m, antialias)
+            for spec, (pr, order) in zip(specs, painted, strict=True)]
+
+
+def _draw(scene: Scene, spec: CameraSpec, look: Look, pr: ProjectedFaces, order: np.ndarray,
+          rng: np.random.Generator | None, depth: bool, semantic: bool, far_m: float,
+          antialias: bool) -> CameraImage:
+    """Draw one camera's image from its painted faces `pr` in painter's `order` (n,)
+    (`painted_faces`): faces hidden by later ones skipped, then sky and ground, the faces,
+    the weather's post pass (see `render_camera` for the arguments)."""
     W, H = spec.width, spec.height
     sc = _spec_const(spec, far_m)
     K = sc.K
@@ -632,8 +693,6 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
 
     # ---- faces (first: the ground skips the tiles that the largest faces will cover)
     fs = scene.faces
-    pr, order = painted_faces(scene, spec, w2c, far_m, min_area_px,
-                              math.inf if look.night else detail_m)
     box = _image_boxes(pr, W, H)
     occ = Occluders.of(pr, box)
     order = order[~_hidden(pr, order, box, occ)[order]]
@@ -710,9 +769,11 @@ def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
 def render_rig(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec],
                weather: Weather | None = None, rng: np.random.Generator | None = None,
                **kw) -> dict[str, CameraImage]:
-    """Render several cameras under one weather (default ClearNoon): {spec.id: CameraImage}.
-    Rain streaks are drawn from `rng` camera after camera (default: seed 0); `kw` go to
-    `render_camera`."""
+    """Render several cameras under one weather (default ClearNoon): {spec.id: CameraImage},
+    the images `render_camera` gives, with the faces of all cameras projected in one pass.
+    Rain streaks are drawn from `rng` camera after camera (default: seed 0); `kw` are
+    `render_camera`'s keyword arguments (depth, semantic, far_m, antialias, min_area_px,
+    detail_m)."""
     lk = DEFAULT_LOOK if weather is None else weather_look(weather)
     rng = rng if rng is not None else np.random.default_rng(0)
-    return {s.id: render_camera(scene, s, lk, rng=rng, **kw) for s in specs}
+    return {s.id: im for s, im in zip(specs, _render(scene, specs, lk, rng, **kw), strict=True)}

@@ -299,7 +299,7 @@ def test_hidden_faces_leave_no_visible_pixel(world) -> None:
     scene = _scene(world, [(8.0, 0.0, 1.0, 30.0, 6.0, 71), (20.0, 0.0, 4.5, 2.0, 1.5, 72)])
     skipped = 0
     for spec in rig(352, 192):
-        pr, order = painted_faces(scene, spec, world_to_camera(scene, spec), 120.0, 1.5, 35.0)
+        [(pr, order)] = painted_faces(scene, [spec], 120.0, 1.5, 35.0)
         ids = np.full((spec.height, spec.width), -1, np.int32)
         for i in order.tolist():
             cv2.fillConvexPoly(ids, pr.pts[i, : pr.nv[i]], i, cv2.LINE_8, SHIFT)
