@@ -153,12 +153,12 @@ class Scenario:
         """Project the trigger point on the route and spawn what must exist before the ego
         arrives. Call after `World.reset`."""
         self.locate(route)
-        self.ego_index = 0
-        self.ego_arc = 0.0
+        self.ego_index = 0  # the ego starts at the route's start (or parked beside it), as
+        self.ego_arc = 0.0  # criteria.RouteProgress assumes
         # its own stream from the episode seed and its name: it leaves the world's draws alone
         # (so a scenario left out, or added, does not change the rest of the episode)
         self.rng = np.random.default_rng([world.seed, zlib.crc32(self.name.encode())])
-        self._track_ego(world, full=True)
+        self._track_ego(world)
         self.spawn(world)
 
     def locate(self, route: Route) -> None:
@@ -255,10 +255,13 @@ class Scenario:
         """Each step while running."""
 
     # ---- helpers ------------------------------------------------------------------------------
-    def _track_ego(self, world, full: bool = False) -> None:
+    def _track_ego(self, world) -> None:
+        """The route point nearest the ego in a window from just behind the last one to 40
+        points on (not over the whole route: one that loops back past its start would put an
+        ego parked at the start on the loop's end and trigger every scenario on the way)."""
         pts = self.route.points
-        lo = 0 if full else max(self.ego_index - 5, 0)
-        hi = len(pts) if full else min(self.ego_index + 40, len(pts))
+        lo = max(self.ego_index - 5, 0)
+        hi = min(self.ego_index + 40, len(pts))
         d2 = np.sum((pts[lo:hi] - world.ego.xy) ** 2, axis=1)
         self.ego_index = lo + int(np.argmin(d2))
         self.ego_arc = float(self.arc[self.ego_index])

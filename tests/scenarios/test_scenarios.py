@@ -416,3 +416,26 @@ def test_parking_exit_without_a_free_spot_near_the_trigger_is_left_out(urban: Wo
                     scenarios=[Unplaceable("p", trigger_at(route, 15))], max_s=0.2)
     assert "ParkingExit): no free parking spot" in capsys.readouterr().err
     assert res.results["termination"] == "max_time" and res.ticks > 0
+
+
+def test_a_route_looping_back_past_its_start_does_not_trigger_at_the_start(urban: World
+                                                                            ) -> None:
+    """The route's last leg passes right where the ego starts (2 m beside the first point, as
+    a parked ego): the scenario 100 m on still waits for the ego to get there."""
+    out = straight_route(urban)
+    side = np.c_[-np.sin(out.heading), np.cos(out.heading)] * 2.0  # 2 m to the left
+    back = Route(points=(out.points + side)[::-1], options=out.options[::-1],
+                 lanes=out.lanes[::-1], s=out.s[::-1], heading=out.heading[::-1] + np.pi)
+    loop = Route(points=np.concatenate([out.points, back.points]),
+                 options=np.concatenate([out.options, back.options]),
+                 lanes=np.concatenate([out.lanes, back.lanes]),
+                 s=np.concatenate([out.s, back.s]),
+                 heading=np.concatenate([out.heading, back.heading]))
+    sc = make_scenario("HardBreakRoute", "h", trigger_at(loop, 100))
+    urban.reset(0, loop.points[0] + side[0], float(loop.heading[0]))
+    sc.setup(urban, loop)
+    assert sc.ego_index < 5 and sc.ego_arc < 5.0
+    for _ in range(10):
+        urban.step(0.0, 0.0, 1.0)
+        sc.tick(urban)
+    assert not sc.triggered
