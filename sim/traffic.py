@@ -411,7 +411,8 @@ class Traffic:
         lane_light: (L,) LightState per lane. ext: what traffic must not hit but does not move:
         lane-bound occupants `lane`, `s`, `v`, `half` (M,) (the ego, scenario vehicles) and free
         obstacles `z` (Q,) complex positions x + iy with radii `r_free` (Q,) m (pedestrians,
-        the ego wherever it is). busy_crosswalks: ids of crosswalks with someone on them.
+        the ego wherever it is) and `swing` (Q,) bool (those that hold a standing vehicle from
+        beside it). busy_crosswalks: ids of crosswalks with someone on them.
         """
         n = len(self)
         if n == 0:
@@ -495,10 +496,13 @@ class Traffic:
                 np.abs(rel.imag) < self.half_w_margin[:, None] + ext["r_free"][None])
             # a standing vehicle does not move off while anyone is right beside it: on a tight
             # turn its body would swing into them; someone standing further than `SWING_M`
-            # off its side (a pedestrian who crossed and stays on the kerb) does not hold it
+            # off its side (a pedestrian who crossed and stays on the kerb) does not hold it,
+            # nor does a parked scenario car (not `swing`: the car ahead of a parked ego, as
+            # ParkingExit places it, stood beside the parked cars for good)
             r = ext["r_free"][None]
-            hit |= (v < 1.0)[:, None] & (np.abs(rel.real) < (half + SWING_M)[:, None] + r) & (
-                np.abs(rel.imag) < (self.half_w_margin + SWING_M)[:, None] + r)
+            hit |= ((v < 1.0)[:, None] & ext["swing"][None]
+                    & (np.abs(rel.real) < (half + SWING_M)[:, None] + r)
+                    & (np.abs(rel.imag) < (self.half_w_margin + SWING_M)[:, None] + r))
             if hit.any():
                 gf = np.where(hit, rel.real - ext["r_free"][None], FAR).min(axis=1) - half
                 closer = gf < gap

@@ -176,7 +176,8 @@ class World:
     def _external(self) -> dict:
         """What traffic must not drive into but does not move: the ego (on its lane, and as a
         free obstacle wherever it is), scripted actors and pedestrians off the sidewalks
-        (free obstacles)."""
+        (free obstacles; `swing`: those a standing vehicle waits for when they are right beside
+        it, all but scripted vehicles: a car parked beside a standing car does not hold it)."""
         e, w, sc = self.ego, self.walkers, self.scripted
         on_lane = self.ego_lane >= 0 and abs(self.ego_d) < 2.5
         road = np.flatnonzero(w.mode >= CROSS)  # crossing or scripted walkers
@@ -196,6 +197,8 @@ class World:
             "z": z,
             "r_free": np.concatenate([self._ego_r if ego_free else self._empty,
                                       sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
+            "swing": np.concatenate([np.ones(len(ego_z) if ego_free else 0, bool),
+                                     sc.kind != ActorKind.VEHICLE, np.ones(len(road), bool)]),
         }
 
     def script_crossing(self, kind: ActorKind, start_xy: np.ndarray, end_xy: np.ndarray,

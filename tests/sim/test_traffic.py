@@ -370,11 +370,15 @@ def test_traffic_starts_no_faster_than_the_ego() -> None:
     assert np.count_nonzero(v == 8.0) > len(v) // 2  # the cap binds: 70 % of v_des is more
 
 
-@pytest.mark.parametrize(("lateral_m", "moves"), [(3.4, True), (2.0, False)])
-def test_standing_car_waits_only_for_someone_close_beside(urban: World, lateral_m: float,
-                                                          moves: bool) -> None:
-    """A standing car does not move off while a pedestrian stands within `SWING_M` of its
-    side; one standing further off (on the kerb after a crossing) does not hold it forever."""
+@pytest.mark.parametrize(("kind", "lateral_m", "moves"),
+                         [(ActorKind.PEDESTRIAN, 3.4, True), (ActorKind.PEDESTRIAN, 2.0, False),
+                          (ActorKind.BICYCLE, 2.0, False), (ActorKind.VEHICLE, 2.8, True)])
+def test_standing_car_waits_only_for_someone_close_beside(urban: World, kind: ActorKind,
+                                                          lateral_m: float, moves: bool) -> None:
+    """A standing car does not move off while a pedestrian (or cyclist) stands within
+    `SWING_M` of its side; one standing further off (on the kerb after a crossing) does not
+    hold it forever, nor does a parked scenario car beside it (ParkingExit's, beside the car
+    ahead of the parked ego: that car used to stand for good and block the ego)."""
     w, lt, tr = urban, urban.map.lanes, urban.traffic
     lane = w.map.lights[0].lane_id
     s0 = float(lt.hold_s[lane]) - 50.0
@@ -383,7 +387,7 @@ def test_standing_car_waits_only_for_someone_close_beside(urban: World, lateral_
     h = float(tr.heading[r])
     fwd, side = np.array([np.cos(h), np.sin(h)]), np.array([-np.sin(h), np.cos(h)])
     spot = tr.xy[r] - 0.5 * fwd + lateral_m * side  # beside it, not ahead
-    w.script_crossing(ActorKind.PEDESTRIAN, spot, spot + side, 1.0, delay_s=1e3)
+    w.script_crossing(kind, spot, spot + side, 1.0, delay_s=1e3)
     _run(w, 100)
     assert (float(tr.s[row(tr, a)]) - s0 > 2.0) is moves
 
