@@ -233,18 +233,21 @@ class ActorFlow:
 
     path / s: the source lane path and arc length (m); speed_mps: start and desired speed
     (traffic caps it by each lane's limit); sink_m: actors this far (straight line) from the
-    source are removed. `spawned` lists (id, t s, gap m drawn before it) per new actor.
+    source are removed. `spawned` lists (id, t s, gap m drawn before it) per new actor. As
+    scenario_runner's ActorSource, a new actor waits while a vehicle or cyclist (the ego
+    included) is within `clear_m` m of the source: it would appear inside it.
     """
 
     def __init__(self, path: list[int], s: float, speed_mps: float,
                  gap_m: tuple[float, float], rng: np.random.Generator,
-                 kind: ActorKind = ActorKind.VEHICLE, sink_m: float = 200.0):
+                 kind: ActorKind = ActorKind.VEHICLE, sink_m: float = 200.0,
+                 clear_m: float = 7.0):
         self.path, self.s, self.speed = [int(x) for x in path], float(s), float(speed_mps)
         lo, hi = (float(x) for x in gap_m)
         if not 0 < lo <= hi:
             raise ValueError(f"flow gap interval ({lo}, {hi}) m must satisfy 0 < from <= to")
         self.gap = (lo, hi)
-        self.rng, self.kind, self.sink = rng, kind, float(sink_m)
+        self.rng, self.kind, self.sink, self.clear = rng, kind, float(sink_m), float(clear_m)
         self.ids: list[int] = []
         self.spawned: list[tuple[int, float, float]] = []
         self.next_gap = 0.0
@@ -269,6 +272,10 @@ class ActorFlow:
             last = row_of(tr, self.ids[-1])
             if np.hypot(*(tr.xy[last] - self.source_xy)) < self.next_gap:
                 return
+        a = world.actors()
+        near = np.hypot(*(a.xy - self.source_xy).T) < self.clear
+        if (near & (a.kind != ActorKind.PEDESTRIAN)).any():
+            return
         v = min(self.speed, float(tr.lane_vmax[self.path[0]]))
         aid = tr.place(self.path, self.s, v, v_des=self.speed, kind=self.kind, role=1)
         self.spawned.append((aid, float(world.t), self.next_gap))

@@ -361,3 +361,24 @@ def test_hard_brake_stops_the_road_traffic_ahead(highway: World) -> None:
         assert all(v == 0.0 for t, v in speeds[name] if brake + 2.5 < t < end), name
         assert max(v for t, v in speeds[name] if t > end + 1.5) > 1.0, f"{name} never restarted"
     assert min(v for _t, v in speeds["far"]) > 9.0
+
+
+def test_a_flow_waits_while_its_source_is_occupied(highway: World) -> None:
+    """A flow's next actor does not appear while the ego stands on its source (it appeared
+    inside the ego, a collision out of nowhere: EnterActorFlow on a highway), and does once
+    the ego has left."""
+    from scenarios.toolkit import ActorFlow
+
+    w, lt = highway, highway.map.lanes
+    lane = int(np.flatnonzero((lt.junction < 0) & (lt.length > 120.0))[0])
+    xy, h = lt.pose(np.array([lane]), np.array([40.0]))
+    w.reset(0, xy[0], float(h[0]))
+    flow = ActorFlow([lane], 40.0, 10.0, (20.0, 30.0), np.random.default_rng(0))
+    for _ in range(20):
+        w.step(0.0, 0.0, 1.0)
+        flow.tick(w)
+    assert flow.spawned == []
+    away, h2 = lt.pose(np.array([lane]), np.array([100.0]))
+    w.reset(0, away[0], float(h2[0]))
+    flow.tick(w)
+    assert len(flow.spawned) == 1
