@@ -19,6 +19,10 @@ import torch
 
 HEADER = 64  # bytes before a slot's images; byte 0 is 1 while the slot is lent out
 POOL_SLOTS = 8  # free slots a worker keeps for reuse
+POOL_IN_FLIGHT = 2  # slots out (queued or with the consumer) before a worker waits for one
+# to come back rather than make another: torch's default prefetch_factor, so that a worker
+# decodes its next batch while its last ones wait their turn in the DataLoader (delivered in
+# order, a worker's batch waits for the other workers' earlier ones)
 POOL_WAIT_S, POOL_POLL_S = 0.25, 0.0005  # s a worker waits for a slot to come back, poll step
 
 
@@ -61,11 +65,11 @@ class SlotPool:
 
     def take(self, nbytes: int) -> Slot:
         """A free slot holding at least `nbytes` (the smallest such), else a new one. When
-        none is free but one that fits is out (queued or with the consumer), first waits up
-        to POOL_WAIT_S for it: a consumer that drops each batch at once gives it back within
-        milliseconds, far sooner than fresh shared memory faults in; after a wait in vain
-        (a consumer that keeps batches) the pool just grows. Free slots beyond POOL_SLOTS
-        are dropped."""
+        none is free but POOL_IN_FLIGHT slots that fit are out (queued or with the consumer),
+        first waits up to POOL_WAIT_S for one: a consumer that drops each batch at once gives
+        it back within milliseconds, far sooner than fresh shared memory faults in; after a
+        wait in vain (a consumer that keeps batches) the pool just grows. Free slots beyond
+        POOL_SLOTS are dropped."""
         if self.pid != os.getpid():
             self.slots, self.pid, self.patient = [], os.getpid(), True
         deadline = time.monotonic() + POOL_WAIT_S
@@ -73,7 +77,7 @@ class SlotPool:
             free = [s for s in self.slots if s.free()]
             fits = [s for s in free if s.nbytes >= nbytes]
             out = [s for s in self.slots if s.nbytes >= nbytes and s not in free]
-            if fits or not out or not self.patient:
+            if fits or len(out) < POOL_IN_FLIGHT or not self.patient:
                 break
             if time.monotonic() > deadline:
                 self.patient = False

@@ -7,6 +7,7 @@ from __future__ import annotations
 import functools
 import os
 import pickle
+import time
 from multiprocessing.reduction import ForkingPickler
 from pathlib import Path
 
@@ -164,3 +165,25 @@ def test_a_worker_reuses_the_memory_of_batches_the_consumer_dropped(tiny, monkey
         sizes.append(int(batch["pool"].max()))
         del batch
     assert len(sizes) >= 4 and max(sizes) <= 2
+
+
+def test_a_worker_makes_a_second_slot_while_its_first_batch_waits_its_turn(monkeypatch):
+    """With one batch sent but not yet consumed (queued: the DataLoader delivers in order), a
+    worker takes a new slot at once and decodes on; only with POOL_IN_FLIGHT slots out does
+    it wait for one to come back (it used to wait with one out: two workers ran no faster
+    than one)."""
+    monkeypatch.setattr(shm, "POOL_WAIT_S", 5.0)
+    pool = shm.SlotPool()
+    sent = []
+    for _ in range(shm.POOL_IN_FLIGHT):
+        t0 = time.monotonic()
+        slot = pool.take(24)
+        assert time.monotonic() - t0 < 1.0 and all(slot is not s for s, _ in sent)
+        images = slot.lend((2, 3, 4))
+        sent.append((slot, ForkingPickler.dumps(
+            ClipBatch(images, {"index": np.array([0, 1])}, None, slot).collated)))
+        del images
+    monkeypatch.setattr(shm, "POOL_WAIT_S", 0.2)
+    t0 = time.monotonic()
+    third = pool.take(24)  # POOL_IN_FLIGHT out: waits for one, in vain here, then grows
+    assert time.monotonic() - t0 >= 0.2 and all(third is not s for s, _ in sent)
