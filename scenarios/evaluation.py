@@ -147,9 +147,8 @@ def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: s
 
 
 _TOP = {"schema": str, "driver": str, "routes_source": str, "seed": int, "repetitions": int,
-        "global": dict,
-        "routes": list, "scenario_types": dict, "unattributed_infraction_counts": dict,
-        "failed": list}
+        "global": dict, "routes": list, "scenario_types": dict,
+        "unattributed_infraction_counts": dict, "failed": list}
 _ROUTE = {"route_id": str, "town": str, "DS": float, "RC": float, "IS": float,
           "termination": str, "km_driven": float, "duration_s": float, "wall_s": float,
           "scenario_types": list, "infraction_counts": dict, "infractions": list,

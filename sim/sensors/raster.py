@@ -407,7 +407,7 @@ def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: f
     out = []
     for s0, s1 in zip([0, *ends[:-1]], ends, strict=True):
         d = s0 + np.flatnonzero(drawn[s0:s1])
-        Pc = max([k] + [len(clipped[i]) for i in range(s0, s1) if i in clipped])
+        Pc = max([k, *(len(q) for i, q in clipped.items() if s0 <= i < s1)])
         out.append(ProjectedFaces(idx[d], pts[d, :Pc], nv[d], depth[d], box[:, d], area[d]))
     return out
 
