@@ -117,8 +117,9 @@ def test_resume_after_kill_mid_scenario_equals_uninterrupted(tiny, routes_xml, t
     deadline = time.time() + 600  # generous: a loaded 2-core machine needs minutes
     while time.time() < deadline and not (parts.is_dir() and any(parts.glob(f"*{PART_SUFFIX}"))):
         assert proc.poll() is None, "the generation ended before its first part was seen"
-        time.sleep(0.05)
-    time.sleep(0.3)  # into the next scenario
+        time.sleep(0.01)
+    # the next scenario starts as the part is written: the kill lands in it (a tiny scenario
+    # takes about 0.25 s on a quiet machine, so any further wait could outlast the run)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = list(parts.glob(f"*{PART_SUFFIX}"))
