@@ -313,7 +313,8 @@ class ProjectedFaces:
 class _View:
     """One camera's geometry for a frame: R (3, 3), t (3,) world -> camera optical frame;
     cam_w (3,) its centre in the world, m; K (3, 3) intrinsics; W, H px; gvis (G,) bool the
-    groups whose bounding spheres touch its frustum (`_visible_groups`)."""
+    groups whose bounding spheres touch its frustum (`_visible_groups`); ground (3, 3) the
+    homography image px -> world ground plane m."""
 
     R: np.ndarray
     t: np.ndarray
@@ -322,6 +323,21 @@ class _View:
     W: int
     H: int
     gvis: np.ndarray
+    ground: np.ndarray
+
+
+def _views(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec],
+           far_m: float) -> list[_View]:
+    """The cameras' `_View`s of this frame (the ground homographies inverted in one call)."""
+    w2c = [world_to_camera(scene, spec) for spec in specs]
+    Ks = [_spec_const(spec, far_m).K for spec in specs]
+    g = np.linalg.inv(np.stack([K @ m[:3, [0, 1, 3]] for K, m in zip(Ks, w2c, strict=True)]))
+    out = []
+    for spec, m, K, gi in zip(specs, w2c, Ks, g, strict=True):
+        R, t = m[:3, :3], m[:3, 3]
+        gvis = _visible_groups(scene.groups.sphere, R, t, K, spec.width, spec.height, far_m)
+        out.append(_View(R, t, -R.T @ t, K, spec.width, spec.height, gvis, gi))
+    return out
 
 
 def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: float,
@@ -363,7 +379,9 @@ def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: f
     fx, fy, cx, cy, hw, hh = fx[keep], fy[keep], cx[keep], cy[keep], hw[keep], hh[keep]
     uv = c[:2] * (np.stack([fx, fy])[:, None] / np.maximum(c[2], NEAR_M))
     uv += np.stack([cx, cy])[:, None]  # (2, k, n) px
-    depth = c[2].sum(0) / k
+    nv = fs.nverts[idx].astype(np.int64)
+    # mean z of its real vertices (a face padded to k vertices repeats its last one)
+    depth = (c[2].sum(0) - (k - nv) * c[2, -1]) / nv
     box = np.empty((4, len(idx)))  # rows u min, u max, v min, v max
     uv.min(1, out=box[0::2])
     uv.max(1, out=box[1::2])
@@ -374,10 +392,9 @@ def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: f
     ok = bad | (area >= np.where(fs.emissive[idx], 0.1 * min_area_px, min_area_px))
     ok &= ~fs.detail[idx] | (depth < detail_m)
     ok = np.flatnonzero(ok)
-    idx, cam, depth, bad, box, area = (idx[ok], cam[ok], depth[ok], bad[ok], box.take(ok, 1),
-                                       area[ok])
+    idx, cam, depth, bad, box, area, nv = (idx[ok], cam[ok], depth[ok], bad[ok],
+                                           box.take(ok, 1), area[ok], nv[ok])
     fix = float(1 << SHIFT)
-    nv = fs.nverts[idx].astype(np.int64)
     clipped: dict[int, np.ndarray] = {}
     for i in np.flatnonzero(bad).tolist():
         p = c[:, : nv[i], ok[i]]
@@ -442,7 +459,8 @@ class Occluders:
         rank = np.minimum(pr.area, (box[1] - box[0]) * (box[3] - box[2]))
         occ = np.argsort(-rank, kind="stable")[:count]
         occ = occ[rank[occ] >= OCCLUDER_MIN_PX]
-        o = pr.pts[occ].transpose(1, 2, 0) * (1.0 / (1 << SHIFT))  # (P, 2, m) px, vertex-major
+        P = int(pr.nv[occ].max()) if len(occ) else 1  # (the rest: repeats of the last vertex)
+        o = pr.pts[occ, :P].transpose(1, 2, 0) * (1.0 / (1 << SHIFT))  # (P, 2, m) px
         d = np.concatenate([o[1:], o[:1]]) - o
         ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
         orient = np.sign((ox * dy - oy * dx).sum(0))
@@ -490,42 +508,66 @@ def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
 BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
 
 
-def painter_keys(groups, cam_xy: np.ndarray, visible: np.ndarray) -> np.ndarray:
-    """Far-to-near sort keys (G,) m for the `visible` (V,) groups seen from `cam_xy` (2,)
-    (other groups' keys are +inf).
+def _by_camera(mask: np.ndarray, cam: np.ndarray, V: int) -> tuple[np.ndarray, np.ndarray]:
+    """The entries where `mask` (N,) is set, per camera (cam (N,) sorted camera ids < V):
+    (V, M) indices (padded with 0) and (V, M) bool validity, M the most of one camera."""
+    pos = np.flatnonzero(mask)
+    c = cam[pos]
+    count = np.bincount(c, minlength=V)
+    first = np.cumsum(count) - count
+    idx = np.zeros((V, int(count.max(initial=0))), np.int64)
+    ok = np.zeros(idx.shape, bool)
+    col = np.arange(len(pos)) - first[c]
+    idx[c, col] = pos
+    ok[c, col] = True
+    return idx, ok
+
+
+def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.ndarray:
+    """Far-to-near sort keys (V, G) m, per camera (cam_xy (V, 2) m), of the groups it sees
+    (visible: V arrays of group indices; other groups' keys are +inf).
 
     Every group's key is the ground distance to its footprint. That orders boxes of similar
     size well but fails for a small object in front of a long facade seen obliquely (the
     facade's nearest point is nearer than the object). So for each visible small group, the
-    ray from the camera to its centre is tested against every visible big footprint: a big
-    group the ray crosses before the centre must be drawn after it (key above the big one's),
-    one the ray meets beyond the centre before it (key below)."""
-    key = np.full(len(groups), np.inf)
-    o = groups.local(cam_xy, visible)  # (2, V): the camera in the footprints' frames
-    half = groups.half[visible]
-    key[visible] = footprint_distance(o, half)
+    ray from the camera to its centre is tested against every big footprint that camera
+    sees: a big group the ray crosses before the centre must be drawn after it (key above the
+    big one's), one the ray meets beyond the centre before it (key below). All cameras are
+    done together: their (small, big) pairs padded to (V, S, B) arrays."""
+    V = len(visible)
+    key = np.full((V, len(groups)), np.inf)
+    g = np.concatenate(visible)
+    cv = np.repeat(np.arange(V), [len(v) for v in visible])  # (N,) camera of each entry
+    c, s = groups.axes[:, g]
+    d = cam_xy[cv] - groups.xy[g]
+    dx, dy = d[:, 0], d[:, 1]
+    o = np.stack([dx * c + dy * s, dy * c - dx * s])  # (2, N) cameras in footprints' frames
+    half = groups.half[g]
+    k = footprint_distance(o, half)
+    key[cv, g] = k
     big = half.max(1) > BIG_M
-    B, Sg = visible[big], visible[~big]
-    if len(B) == 0 or len(Sg) == 0:
-        return key
+    B, okb = _by_camera(big, cv, V)  # (V, b)
+    Sg, oks = _by_camera(~big, cv, V)  # (V, s)
     # the camera and the rays in each big footprint's frame: axis 0 along, 1 across it
-    c, s = groups.axes[:, B]
-    o = o[:, None, big]  # (2, 1, B)
-    d = groups.xy[Sg] - cam_xy  # (S, 2) rays, t = 1 at the centres
-    dx, dy = d[:, :1], d[:, 1:]
-    d = np.stack([dx * c + dy * s, dy * c - dx * s])  # (2, S, B)
-    h = half[big].T[:, None]  # (2, 1, B)
-    par = d == 0  # parallel to a slab: inside it for every t or for none
-    den = np.where(par, 1.0, d)
-    ta, tb = (-h - o) / den, (h - o) / den
-    inside = np.abs(o) <= h
-    tmin = np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb)).max(0)
-    tmax = np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb)).min(0)
-    hit = tmax >= np.maximum(tmin, 0.0)
-    kb = key[B][None, :]
-    lower = np.where(hit & (tmax <= 1.0), kb + 0.01, -np.inf).max(1)  # big one in front
-    upper = np.where(hit & (tmin >= 1.0), kb - 0.01, np.inf).min(1)  # big one behind
-    key[Sg] = np.maximum(np.minimum(key[Sg], upper), lower)
+    c, s = c[B][:, None], s[B][:, None]  # (V, 1, b)
+    o = o[:, B][:, :, None]  # (2, V, 1, b)
+    d = groups.xy[g[Sg]] - cam_xy[:, None]  # (V, s, 2) rays, t = 1 at the centres
+    dx, dy = d[..., :1], d[..., 1:]
+    h = half[B].transpose(2, 0, 1)[:, :, None]  # (2, V, 1, b)
+    # per slab (along, across) the ray's t interval inside it, t = (+-h - o) / d; a ray
+    # parallel to a slab (1 / d infinite) gets (-inf, inf) inside it, an empty one outside
+    with np.errstate(divide="ignore", invalid="ignore"):  # (0 * inf: NaN, no hit)
+        ia, ic = 1.0 / (dx * c + dy * s), 1.0 / (dy * c - dx * s)  # (V, s, b)
+        a0, a1 = (-h[0] - o[0]) * ia, (h[0] - o[0]) * ia
+        c0, c1 = (-h[1] - o[1]) * ic, (h[1] - o[1]) * ic
+    tmin = np.maximum(np.minimum(a0, a1), np.minimum(c0, c1))
+    tmax = np.minimum(np.maximum(a0, a1), np.maximum(c0, c1))
+    hit = (tmax >= np.maximum(tmin, 0.0)) & okb[:, None]
+    kb = k[B][:, None]  # (V, 1, b)
+    lower = np.where(hit & (tmax <= 1.0), kb + 0.01, -np.inf).max(2, initial=-np.inf)
+    upper = np.where(hit & (tmin >= 1.0), kb - 0.01, np.inf).min(2, initial=np.inf)
+    ks = np.maximum(np.minimum(k[Sg], upper), lower)  # (V, s): big ones in front, behind
+    key[cv[Sg[oks]], g[Sg[oks]]] = ks[oks]
     return key
 
 
@@ -534,23 +576,21 @@ def painted_faces(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec]
     """Per camera of `specs`, the faces it paints (see `render_camera` for far_m, min_area_px
     and detail_m; projected for all cameras in one `_project_faces` pass) and their painter's
     order (n,): far to near by group (`painter_keys`), then by rank inside a group."""
-    views = []
-    for spec in specs:
-        w2c = world_to_camera(scene, spec)
-        R, t = w2c[:3, :3], w2c[:3, 3]
-        K = _spec_const(spec, far_m).K
-        gvis = _visible_groups(scene.groups.sphere, R, t, K, spec.width, spec.height, far_m)
-        views.append(_View(R, t, -R.T @ t, K, spec.width, spec.height, gvis))
+    return _painted(scene, _views(scene, specs, far_m), far_m, min_area_px, detail_m)
+
+
+def _painted(scene: Scene, views: list[_View], far_m: float, min_area_px: float,
+             detail_m: float) -> list[tuple[ProjectedFaces, np.ndarray]]:
+    """`painted_faces` of the cameras' `views`."""
     fs = scene.faces
-    out = []
-    for v, pr in zip(views, _project_faces(fs, views, far_m, min_area_px, detail_m),
-                     strict=True):
-        fg = fs.group[pr.face]
-        drawn = np.zeros(len(scene.groups), bool)
-        drawn[fg] = True
-        gkey = painter_keys(scene.groups, v.cam_w[:2], np.flatnonzero(drawn))
-        out.append((pr, np.lexsort((fs.rank[pr.face], -gkey[fg]))))
-    return out
+    prs = _project_faces(fs, views, far_m, min_area_px, detail_m)
+    drawn = np.zeros((len(views), len(scene.groups)), bool)
+    for j, pr in enumerate(prs):
+        drawn[j, fs.group[pr.face]] = True
+    gkey = painter_keys(scene.groups, np.array([v.cam_w[:2] for v in views]),
+                        [np.flatnonzero(d) for d in drawn])
+    return [(pr, np.lexsort((fs.rank[pr.face], -gk[fs.group[pr.face]])))
+            for pr, gk in zip(prs, gkey, strict=True)]
 
 
 # Beyond the texture the ground is terrain: its margin is terrain, replicated. (OpenCV 5.1's
@@ -671,23 +711,20 @@ def _render(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], look
             detail_m: float = 35.0) -> list[CameraImage]:
     """Render the cameras `specs` (see `render_camera`): the faces of all of them first
     (`painted_faces`, one geometry pass), then each camera's drawing (`_draw`), in order."""
-    painted = painted_faces(scene, specs, far_m, min_area_px,
-                            math.inf if look.night else detail_m)
-    return [_draw(scene, spec, look, pr, order, rng, depth, semantic, far_m, antialias)
-            for spec, (pr, order) in zip(specs, painted, strict=True)]
+    views = _views(scene, specs, far_m)
+    painted = _painted(scene, views, far_m, min_area_px, math.inf if look.night else detail_m)
+    return [_draw(scene, spec, v, look, pr, order, rng, depth, semantic, far_m, antialias)
+            for spec, v, (pr, order) in zip(specs, views, painted, strict=True)]
 
 
-def _draw(scene: Scene, spec: CameraSpec, look: Look, pr: ProjectedFaces, order: np.ndarray,
-          rng: np.random.Generator | None, depth: bool, semantic: bool, far_m: float,
-          antialias: bool) -> CameraImage:
-    """Draw one camera's image from its painted faces `pr` in painter's `order` (n,)
-    (`painted_faces`): faces hidden by later ones skipped, then sky and ground, the faces,
-    the weather's post pass (see `render_camera` for the arguments)."""
+def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: ProjectedFaces,
+          order: np.ndarray, rng: np.random.Generator | None, depth: bool, semantic: bool,
+          far_m: float, antialias: bool) -> CameraImage:
+    """Draw one camera's image (its `view` of this frame) from its painted faces `pr` in
+    painter's `order` (n,) (`painted_faces`): faces hidden by later ones skipped, then sky
+    and ground, the faces, the weather's post pass (see `render_camera` for the arguments)."""
     W, H = spec.width, spec.height
     sc = _spec_const(spec, far_m)
-    K = sc.K
-    w2c = world_to_camera(scene, spec)
-    R, t = w2c[:3, :3], w2c[:3, 3]
     fog = has_fog(look)
     sheen = look.road_specular > 0
 
@@ -704,9 +741,8 @@ def _draw(scene: Scene, spec: CameraSpec, look: Look, pr: ProjectedFaces, order:
     if semantic or sheen:  # the wet-road sheen needs the ground's classes
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
-    g_img = np.linalg.inv(K @ np.column_stack([R[:, 0], R[:, 1], t]))  # image -> world ground
     gain = look.ambient * (1.0 - look.road_darkening)
-    _background(scene.static.texture, sc, g_img, sky, occ.inside(sc.tile_box).any(1),
+    _background(scene.static.texture, sc, view.ground, sky, occ.inside(sc.tile_box).any(1),
                 1.0 if look.night else gain, rgb, sem)
     g = rgb[sc.row_ground:]
     # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
@@ -775,5 +811,6 @@ def render_rig(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec],
     `render_camera`'s keyword arguments (depth, semantic, far_m, antialias, min_area_px,
     detail_m)."""
     lk = DEFAULT_LOOK if weather is None else weather_look(weather)
-    rng = rng if rng is not None else np.random.default_rng(0)
+    if rng is None and lk.rain_streaks_per_mpx > 0:
+        rng = np.random.default_rng(0)
     return {s.id: im for s, im in zip(specs, _render(scene, specs, lk, rng, **kw), strict=True)}

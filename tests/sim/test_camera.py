@@ -310,6 +310,49 @@ def test_hidden_faces_leave_no_visible_pixel(world) -> None:
     assert skipped > 0
 
 
+def test_face_depth_is_the_mean_of_its_own_vertices(world) -> None:
+    """A face's depth (what the depth image and fog use) is the mean optical z of its real
+    vertices: quads are padded to K = 8 vertices by repeating the last one, which must not
+    weigh in (an oblique wall's faces span metres of depth)."""
+    scene = _scene(world, [(14.0, 6.0, 20.0, 1.0, 4.0, 71)])
+    [(pr, _)] = painted_faces(scene, [FRONT], 120.0, 1.5, 35.0)
+    w2c = world_to_camera(scene, FRONT)
+    fs = scene.faces
+    wall = fs.group[pr.face] == len(scene.groups) - 1
+    assert wall.sum() >= 2
+    for i in np.flatnonzero(wall):
+        v = fs.verts[pr.face[i], : fs.nverts[pr.face[i]]]
+        z = v @ w2c[2, :3] + w2c[2, 3]
+        assert (z > 0.1).all()  # (not clipped)
+        assert pr.depth[i] == pytest.approx(z.mean(), abs=1e-9)
+    assert np.ptp(pr.depth[wall]) > 1.0
+
+
+def test_painter_keys_of_a_camera_do_not_depend_on_the_others(world) -> None:
+    """painter_keys does all cameras together (their (small, big) group pairs padded to one
+    array): each camera's keys equal its keys computed alone; a small car in front of a long
+    wall seen obliquely (the wall's nearest point nearer than the car) is drawn after it."""
+    scene = _scene(world, [(10.0, 7.0, 30.0, 1.0, 6.0, 71), (15.0, 5.0, 4.5, 2.0, 1.5, 72)])
+    rng = np.random.default_rng(3)
+    e = np.asarray(world.ego.xy, float)
+    cams = e + rng.normal(0.0, 2.0, (5, 2))
+    near = np.flatnonzero(scene.groups.distance(e) < 60.0)
+    visible = [np.sort(rng.choice(near, size=len(near) // (j + 1), replace=False))
+               for j in range(5)]
+    car, wall = len(scene.groups) - 1, len(scene.groups) - 2
+    visible[0] = np.union1d(visible[0], [car, wall])
+    keys = raster.painter_keys(scene.groups, cams, visible)
+    assert keys.shape == (5, len(scene.groups))
+    for j in range(5):
+        alone = raster.painter_keys(scene.groups, cams[j:j + 1], visible[j:j + 1])[0]
+        assert np.array_equal(keys[j], alone)
+        assert np.isinf(np.delete(keys[j], visible[j])).all()
+    pair = np.array([car, wall])
+    ego = raster.painter_keys(scene.groups, e[None], [pair])[0]
+    far = scene.groups.distance(e, pair)
+    assert far[0] > far[1] and ego[car] < ego[wall]
+
+
 def test_tiles_under_the_largest_faces_are_skipped_exactly(world, monkeypatch) -> None:
     """The sky and ground tiles that an occluder covers are left blank, and painting covers
     them: the images equal those of a render that paints every tile (semantics up to
