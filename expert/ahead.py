@@ -30,11 +30,14 @@ class Ahead:
 
 
 def find_ahead(view: RouteView, xy: np.ndarray, heading: np.ndarray, speed: np.ndarray,
-               length: np.ndarray, is_vehicle: np.ndarray, ego_speed: float,
-               ego_half_length: float, lane_half_width_m: float, search_m: float
-               ) -> Ahead | None:
-    """Vehicles (rows with `is_vehicle`) whose centre lies within `lane_half_width_m` of the
-    route ahead and that drive along it (within 45 degrees); the nearest by route distance."""
+               length: np.ndarray, width: np.ndarray, is_vehicle: np.ndarray,
+               ego_speed: float, ego_half_length: float, ego_half_width: float,
+               lane_half_width_m: float, search_m: float) -> Ahead | None:
+    """Vehicles (rows with `is_vehicle`; xy (N, 2) m, heading (N,) rad, speed, length, width
+    (N,) m/s, m) on the route ahead that drive along it (within 45 degrees): their centre
+    within `lane_half_width_m` of the route, or their body close enough to overlap the ego's
+    (centre within ego_half_width + their half width: a car standing across two lanes, as one
+    stopped halfway through a lane change); the nearest by route distance."""
     sl = view.span(search_m + 10.0)
     pts = view.route.points[sl]
     ego_xy = view.route.points[view.i]
@@ -43,7 +46,8 @@ def find_ahead(view: RouteView, xy: np.ndarray, heading: np.ndarray, speed: np.n
         return None
     d2 = np.sum((xy[cand, None, :] - pts[None]) ** 2, axis=2)  # (C, P)
     j = np.argmin(d2, axis=1)
-    near = d2[np.arange(len(cand)), j] < lane_half_width_m ** 2
+    reach = np.maximum(lane_half_width_m, ego_half_width + width[cand] / 2)
+    near = d2[np.arange(len(cand)), j] < reach ** 2
     rh = view.route.heading[sl][j]
     aligned = np.cos(heading[cand] - rh) > math.cos(math.radians(45))
     ok = near & aligned & (j > 0)

@@ -109,8 +109,9 @@ class Expert:
         lane = world.ego_lane if world.ego_lane >= 0 else int(self.view.route.lanes[self.view.i])
         limit_kmh = float(lt.speed_limit[lane]) * 3.6
         ahead = find_ahead(self.view, table.xy[others], table.heading[others],
-                           table.speed[others], table.length[others], vehicle, e.speed,
-                           half_len, float(lt.width[lane]) / 2, cfg.ahead.search_m)
+                           table.speed[others], table.length[others], table.width[others],
+                           vehicle, e.speed, half_len, self.ego_cfg.width_m / 2,
+                           float(lt.width[lane]) / 2, cfg.ahead.search_m)
         if ahead is not None:
             self.previous_ahead = ahead_decision(
                 ahead, self.previous_ahead,

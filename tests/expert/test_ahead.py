@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from expert.ahead import Ahead, ahead_decision
+from expert.ahead import Ahead, ahead_decision, find_ahead
 from expert.config import AheadThresholds
 from expert.cot import AheadDecision, ahead_target_kmh
+from expert.route_view import RouteView
+from sim.route import Route
 from tests.expert.helpers import switches
 
 TH = AheadThresholds()
@@ -120,3 +122,28 @@ def test_hysteresis_still_follows_large_changes() -> None:
     center, amp, noise, make = SWEEPS["distance_slow"]
     xs, crossings = _sweep(center, amp, noise)
     assert _count(xs, make, hysteresis=True) >= crossings - 1
+
+
+def _straight_view(length_m: float = 120.0) -> RouteView:
+    """A route along +x from the origin, a point per metre, the ego at its start."""
+    x = np.arange(0.0, length_m + 1.0)
+    n = len(x)
+    route = Route(np.stack([x, np.zeros(n)], 1), np.zeros(n, np.int64), np.zeros(n, np.int64),
+                  x.copy(), np.zeros(n))
+    view = RouteView(route)
+    view.update(np.zeros(2))
+    return view
+
+
+@pytest.mark.parametrize(("y", "found"), [(0.4, True), (1.9, True), (3.5, False)])
+def test_find_ahead_sees_a_car_standing_across_two_lanes(y: float, found: bool) -> None:
+    """A car whose centre is beyond the lane's half width (1.75 m) but whose body reaches into
+    the ego's (ego half width 1 m + its half width 0.95 m > 1.9 m), as one stopped halfway
+    through a lane change, is the ahead vehicle; one on the next lane (3.5 m) is not."""
+    xy = np.array([[25.0, y]])
+    a = find_ahead(_straight_view(), xy, np.zeros(1), np.zeros(1), np.array([4.5]),
+                   np.array([1.9]), np.ones(1, bool), 8.0, 2.4, 1.0, 1.75, 50.0)
+    assert (a is not None) == found
+    if found:
+        assert a.row == 0 and a.gap_m == pytest.approx(25.0 - 2.4 - 2.25)
+        assert a.ttc_s == pytest.approx(a.gap_m / 8.0)
