@@ -628,14 +628,15 @@ def _scratch(h: int, w: int) -> np.ndarray:
 
 def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
                 covered: np.ndarray, gain: float, rgb: np.ndarray,
-                sem: np.ndarray | None) -> None:
+                sem: np.ndarray | None) -> list[list[int]]:
     """Paint the sky image `sky` (H, W, 3) into the sky rows of rgb (H, W, 3) and map the
     ground texture into its ground rows, times `gain` (the ground's light), (and its classes
     into sem (H, W) when given) through g_img (3, 3) (image px -> world ground m), except on
     the tiles `covered` (b c,) bool (`_SpecConst.tile_box`) that faces will paint over: each
     band of tile rows is done as runs of free tiles, and runs repeating the band above extend
     its blocks downwards. A ground block is warped (4 channels) into a scratch image, then
-    converted to RGB in place."""
+    converted to RGB in place. Returns the blocks painted: [level (SKY_LEVEL, texture level),
+    first row, end row, first column, end column] each."""
     nb, nc = len(sc.bands), len(sc.col_edges) - 1
     free = np.zeros((nb, nc + 2), np.int8)
     free[:, 1:-1] = ~covered.reshape(nb, nc)
@@ -675,6 +676,21 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
         if sem is not None:
             cv2.warpPerspective(tex.semantic, m_sem[i], (x1 - x0, r1 - r0),
                                 dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
+    return blocks
+
+
+def _haze(sc: _SpecConst, sky: np.ndarray, blocks: list[list[int]], rgb: np.ndarray) -> None:
+    """Blend the ground of rgb (H, W, 3) into the horizon colour of the sky image `sky`
+    (H, W, 3) by `_SpecConst.haze_weights`, on the ground blocks painted (`_background`) only:
+    the tiles left out are painted over by faces."""
+    h0, h1 = sc.haze_rows
+    w0, w1 = sc.haze_weights
+    for level, r0, r1, x0, x1 in blocks:
+        a, b = max(r0, h0), min(r1, h1)
+        if a < b and level != SKY_LEVEL:
+            out = rgb[a:b, x0:x1]
+            cv2.blendLinear(out, sky[a:b, x0:x1], w0[a - h0: b - h0, x0:x1],
+                            w1[a - h0: b - h0, x0:x1], dst=out)
 
 
 def _polygons(pr: ProjectedFaces, order: np.ndarray) -> list[np.ndarray]:
@@ -742,8 +758,8 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
     gain = look.ambient * (1.0 - look.road_darkening)
-    _background(scene.static.texture, sc, view.ground, sky, occ.inside(sc.tile_box).any(1),
-                1.0 if look.night else gain, rgb, sem)
+    blocks = _background(scene.static.texture, sc, view.ground, sky,
+                         occ.inside(sc.tile_box).any(1), 1.0 if look.night else gain, rgb, sem)
     g = rgb[sc.row_ground:]
     # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
     # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
@@ -764,9 +780,7 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
         cv2.multiply(d, cv2.cvtColor(a, cv2.COLOR_GRAY2RGB), dst=d)
         cv2.subtract(lit, d, dst=lit)
         np.copyto(g, lit, casting="unsafe")
-    h0, h1 = sc.haze_rows
-    if h1 > h0:  # ground rows: the sky image there is the horizon colour
-        cv2.blendLinear(rgb[h0:h1], sky[h0:h1], *sc.haze_weights, dst=rgb[h0:h1])
+    _haze(sc, sky, blocks, rgb)
     if sc.row_all_ground > sc.row_ground:  # rows holding both sky and ground
         r0, r1 = sc.row_ground, sc.row_all_ground
         skyp = ~sc.ground_mask[r0:r1]
