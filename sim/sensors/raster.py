@@ -8,9 +8,10 @@ faces of all cameras first (`painted_faces`), then each camera's drawing (`_draw
    frustum or beyond `far_m`, clips the few that cross the near plane (z = NEAR_M,
    Sutherland-Hodgman) or leave a wide guard band, projects them; each camera orders its
    faces far to near (painter's order by each object's footprint distance, then by part
-   rank); the largest ones (`Occluders`) then mark what painting will cover completely: the
-   faces painted before them that they hide (`hidden_faces`: most of a street's facades and
-   what stands behind them) and the sky and ground tiles (TILE_PX blocks) under them;
+   rank); the largest ones (occluders, `_occlusion`: all cameras together) then mark what
+   painting will cover completely: the faces painted before them that they hide
+   (`hidden_faces`: most of a street's facades and what stands behind them) and the sky and
+   ground tiles (TILE_PX blocks) under them;
 2. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
    is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
    distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient)
@@ -434,63 +435,71 @@ OCCLUDER_MIN_PX = 64.0  # px^2: smaller faces hide too little to be worth testin
 OCCLUSION_MARGIN_PX = 2.0  # a hidden face stays this far inside its occluder (AA edges)
 
 
-def _image_boxes(pr: ProjectedFaces, W: int, H: int) -> np.ndarray:
-    """(5, n): rows u min, u max, v min, v max of the faces' bounding boxes inside the W x H px
-    image grown by 2 px, and 1 (the row that `Occluders` use for their offsets)."""
-    box = np.ones((5, len(pr.face)))
-    np.clip(pr.box, -2.0, [[W + 2.0], [W + 2.0], [H + 2.0], [H + 2.0]], out=box[:4])
-    return box
+def _edge_planes(o: np.ndarray) -> np.ndarray:
+    """(P, 5, m): the edges of m convex px polygons o (P, 2, m) (vertex-major, padded by
+    repeating the last vertex) as inward unit normals and offsets, arranged so that a box row
+    (u min, u max, v min, v max, 1) @ [p] is the signed distance px of the box corner deepest
+    outside edge p (padding edges: +1e9)."""
+    d = np.concatenate([o[1:], o[:1]]) - o
+    ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
+    ln = np.hypot(dx, dy)
+    edge = ln > 1e-6
+    f = np.sign((ox * dy - oy * dx).sum(0)) / np.where(edge, ln, 1.0)  # orientation / length
+    na, nb = -dy * f, dx * f  # (P, m) inward unit edge normals
+    return np.stack([np.maximum(na, 0.0), np.minimum(na, 0.0), np.maximum(nb, 0.0),
+                     np.minimum(nb, 0.0), np.where(edge, -(na * ox + nb * oy), 1e9)], 1)
 
 
-@dataclass(frozen=True)
-class Occluders:
-    """The m largest faces of a `ProjectedFaces` as convex px polygons that may cover pixel
-    boxes: face (m,) indices into it; lin (P, 5, m): each edge's inward unit normal and
-    offset, arranged so that a box row (u min, u max, v min, v max, 1) @ lin[p] is the signed
-    distance px of the box corner deepest outside edge p (padding edges: +1e9)."""
+def _occlusion(prs: list[ProjectedFaces], orders: list[np.ndarray],
+               sizes: list[tuple[int, int]], tiles: list[np.ndarray],
+               count: int = OCCLUDERS) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """What painting will overwrite completely, per camera j: its faces prs[j] painted in
+    orders[j] (n,) on a sizes[j] = (W, H) px image over the sky and ground tiles tiles[j]
+    (5, t) (`_SpecConst.tile_box`, painted first). Returns, per camera, (n,) bool the faces
+    hidden and (t,) bool the tiles covered.
 
-    face: np.ndarray
-    lin: np.ndarray
-
-    @staticmethod
-    def of(pr: ProjectedFaces, box: np.ndarray, count: int = OCCLUDERS) -> Occluders:
-        """The `count` faces with the largest projected areas inside the image (at least
-        OCCLUDER_MIN_PX) of pr, whose image boxes are `box` (5, n) (`_image_boxes`)."""
-        rank = np.minimum(pr.area, (box[1] - box[0]) * (box[3] - box[2]))
-        occ = np.argsort(-rank, kind="stable")[:count]
-        occ = occ[rank[occ] >= OCCLUDER_MIN_PX]
-        P = int(pr.nv[occ].max()) if len(occ) else 1  # (the rest: repeats of the last vertex)
-        o = pr.pts[occ, :P].transpose(1, 2, 0) * (1.0 / (1 << SHIFT))  # (P, 2, m) px
-        d = np.concatenate([o[1:], o[:1]]) - o
-        ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
-        orient = np.sign((ox * dy - oy * dx).sum(0))
-        ln = np.hypot(dx, dy)
-        edge = ln > 1e-6
-        ln[~edge] = 1.0
-        na, nb = -dy * orient / ln, dx * orient / ln  # (P, m) inward unit edge normals
-        lin = np.zeros((len(na), 5, len(occ)))
-        np.copyto(lin[:, 0], na, where=na > 0)
-        np.copyto(lin[:, 1], na, where=na < 0)
-        np.copyto(lin[:, 2], nb, where=nb > 0)
-        np.copyto(lin[:, 3], nb, where=nb < 0)
-        lin[:, 4] = np.where(edge, -(na * ox + nb * oy), 1e9)
-        return Occluders(occ, lin)
-
-    def inside(self, box: np.ndarray) -> np.ndarray:
-        """(b, m) bool: pixel boxes (5, b) lying at least OCCLUSION_MARGIN_PX inside each
-        occluder."""
-        return (box.T @ self.lin).min(0) >= OCCLUSION_MARGIN_PX
-
-
-def _hidden(pr: ProjectedFaces, order: np.ndarray, box: np.ndarray,
-            occ: Occluders) -> np.ndarray:
-    """(n,) bool: faces (image boxes `box` (5, n)) inside an occluder painted after them."""
-    n = len(pr.face)
-    if len(occ.face) == 0:
-        return np.zeros(n, bool)
-    pos = np.empty(n, np.int64)
-    pos[order] = np.arange(n)
-    return (occ.inside(box) & (pos[:, None] < pos[occ.face][None, :])).any(1)
+    The occluders of a camera are its `count` faces with the largest projected areas inside
+    the image (at least OCCLUDER_MIN_PX); a face is hidden when the part of its bounding box
+    inside the image (grown by 2 px) lies at least OCCLUSION_MARGIN_PX inside an occluder
+    painted after it, a tile when it lies so inside any occluder. All cameras are done
+    together: their faces and tiles padded to (V, 5, M) box arrays, their occluders to
+    (V, count), the signed distances of (P, V, count, M) box corners to occluder edges in one
+    float32 matmul (its rounding, ~1e-4 px, is far below the margin)."""
+    V = len(prs)
+    n = [len(pr.face) for pr in prs]
+    t = [tb.shape[1] for tb in tiles]
+    if not any(n):
+        return [np.zeros(k, bool) for k in n], [np.zeros(k, bool) for k in t]
+    F = max(*n, count)  # columns: F for faces, then the tiles
+    box = np.zeros((V, 5, F + max(t)), np.float32)  # rows u min, u max, v min, v max, 1
+    box[:, 4] = 1.0
+    rank = np.full((V, F), -np.inf)
+    pos = np.full(box[:, 0].shape, -1)  # painter's position; tiles (and padding) first
+    for j, (pr, order, tb) in enumerate(zip(prs, orders, tiles, strict=True)):
+        box[j, :4, : n[j]] = pr.box
+        box[j, :, F: F + t[j]] = tb
+        rank[j, : n[j]] = pr.area
+        pos[j, order] = np.arange(n[j])
+    fb = box[:, :4, :F]  # image boxes grown by 2 px
+    np.maximum(fb, -2.0, out=fb)
+    np.minimum(fb, np.array([[W + 2.0, W + 2.0, H + 2.0, H + 2.0] for W, H in sizes])[:, :, None],
+               out=fb)
+    np.minimum(rank, (fb[:, 1] - fb[:, 0]) * (fb[:, 3] - fb[:, 2]), out=rank)
+    top = np.argpartition(rank, F - count, 1)[:, F - count:]  # (V, count) columns
+    ok = np.take_along_axis(rank, top, 1) >= OCCLUDER_MIN_PX
+    occ = np.where(ok, np.cumsum(n)[:, None] - np.array(n)[:, None] + top, 0).ravel()
+    P = max(pr.pts.shape[1] for pr in prs)
+    pts = np.concatenate([pr.pts if pr.pts.shape[1] == P else
+                          np.pad(pr.pts, ((0, 0), (0, P - pr.pts.shape[1]), (0, 0)), "edge")
+                          for pr in prs])
+    P = int(np.concatenate([pr.nv for pr in prs])[occ].max())  # (the rest: repeats)
+    lin = _edge_planes(pts[occ, :P].transpose(1, 2, 0) * (1.0 / (1 << SHIFT)))
+    lin[:, 4, ~ok.ravel()] = -1e9  # (no occluder: inside nothing)
+    lin = lin.reshape(P, 5, V, count).transpose(0, 2, 3, 1).astype(np.float32)
+    inside = np.matmul(lin, box).min(0) >= OCCLUSION_MARGIN_PX  # (V, count, columns)
+    inside &= pos[:, None] < np.take_along_axis(pos, top, 1)[:, :, None]
+    out = inside.any(1)
+    return ([out[j, : n[j]] for j in range(V)], [out[j, F: F + t[j]] for j in range(V)])
 
 
 def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
@@ -501,8 +510,7 @@ def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
     is hidden when the part of its bounding box inside the image (grown by 2 px) lies at
     least OCCLUSION_MARGIN_PX inside one of the `occluders` largest faces painted after it.
     Exact for every output (colour, depth and semantics are painted in the same order)."""
-    box = _image_boxes(pr, W, H)
-    return _hidden(pr, order, box, Occluders.of(pr, box, occluders))
+    return _occlusion([pr], [order], [(W, H)], [np.zeros((5, 0))], occluders)[0][0]
 
 
 BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
@@ -729,26 +737,26 @@ def _render(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], look
     (`painted_faces`, one geometry pass), then each camera's drawing (`_draw`), in order."""
     views = _views(scene, specs, far_m)
     painted = _painted(scene, views, far_m, min_area_px, math.inf if look.night else detail_m)
-    return [_draw(scene, spec, v, look, pr, order, rng, depth, semantic, far_m, antialias)
-            for spec, v, (pr, order) in zip(specs, views, painted, strict=True)]
+    prs, orders = [p[0] for p in painted], [p[1] for p in painted]
+    hidden, covered = _occlusion(prs, orders, [(s.width, s.height) for s in specs],
+                                 [_spec_const(s, far_m).tile_box for s in specs])
+    return [_draw(scene, spec, v, look, pr, order[~hid[order]], cov, rng, depth, semantic,
+                  far_m, antialias)
+            for spec, v, pr, order, hid, cov in zip(specs, views, prs, orders, hidden, covered,
+                                                    strict=True)]
 
 
 def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: ProjectedFaces,
-          order: np.ndarray, rng: np.random.Generator | None, depth: bool, semantic: bool,
-          far_m: float, antialias: bool) -> CameraImage:
+          order: np.ndarray, covered: np.ndarray, rng: np.random.Generator | None, depth: bool,
+          semantic: bool, far_m: float, antialias: bool) -> CameraImage:
     """Draw one camera's image (its `view` of this frame) from its painted faces `pr` in
-    painter's `order` (n,) (`painted_faces`): faces hidden by later ones skipped, then sky
-    and ground, the faces, the weather's post pass (see `render_camera` for the arguments)."""
+    painter's `order` (m,) (`painted_faces`, less the faces hidden by later ones): sky and
+    ground except on the tiles `covered` (b c,) bool (`_occlusion`), the faces, the
+    weather's post pass (see `render_camera` for the arguments)."""
     W, H = spec.width, spec.height
     sc = _spec_const(spec, far_m)
     fog = has_fog(look)
     sheen = look.road_specular > 0
-
-    # ---- faces (first: the ground skips the tiles that the largest faces will cover)
-    fs = scene.faces
-    box = _image_boxes(pr, W, H)
-    occ = Occluders.of(pr, box)
-    order = order[~_hidden(pr, order, box, occ)[order]]
 
     # ---- sky and ground
     sky = _sky(spec, look, sc.row_ground)
@@ -758,8 +766,8 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
     gain = look.ambient * (1.0 - look.road_darkening)
-    blocks = _background(scene.static.texture, sc, view.ground, sky,
-                         occ.inside(sc.tile_box).any(1), 1.0 if look.night else gain, rgb, sem)
+    blocks = _background(scene.static.texture, sc, view.ground, sky, covered,
+                         1.0 if look.night else gain, rgb, sem)
     g = rgb[sc.row_ground:]
     # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
     # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
@@ -793,6 +801,7 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
 
     # ---- painting
     if len(order):
+        fs = scene.faces
         polys = _polygons(pr, order)
         face = pr.face[order]
         cols = fs.rgb[face]
