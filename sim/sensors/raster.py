@@ -281,17 +281,19 @@ def world_to_camera(scene: Scene, spec: CameraSpec) -> np.ndarray:
     return _extrinsics(spec) @ scene.world_to_ego
 
 
-def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray, W: int,
-                    H: int, far_m: float) -> np.ndarray:
-    """(G,) bool: bounding spheres (G, 4) touching the view frustum (near .. far_m)."""
-    c = sphere[:, :3] @ R.T + t
-    r = sphere[:, 3]
-    tx, ty = (W / 2 + 2) / K[0, 0], (H / 2 + 2) / K[1, 1]
-    nx, ny = 1.0 / math.hypot(1.0, tx), 1.0 / math.hypot(1.0, ty)
-    out = (c[:, 2] + r > NEAR_M) & (c[:, 2] - r < far_m)
-    out &= (np.abs(c[:, 0]) - tx * c[:, 2]) * nx < r
-    out &= (np.abs(c[:, 1]) - ty * c[:, 2]) * ny < r
-    return out
+def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray,
+                    size: np.ndarray, far_m: float) -> np.ndarray:
+    """(V, G) bool: per camera (R (V, 3, 3), t (V, 3) world -> camera optical frame, K
+    (V, 3, 3) intrinsics, size (V, 2) W, H px), the bounding spheres (G, 4) touching its view
+    frustum (near .. far_m)."""
+    c = (sphere[:, :3] @ R.reshape(-1, 3).T).reshape(-1, len(R), 3) + t  # (G, V, 3)
+    x, y, z = c[..., 0], c[..., 1], c[..., 2]
+    r = sphere[:, 3:]
+    tx, ty = (size[:, 0] / 2 + 2) / K[:, 0, 0], (size[:, 1] / 2 + 2) / K[:, 1, 1]
+    out = (z + r > NEAR_M) & (z - r < far_m)
+    out &= (np.abs(x) - tx * z) * (1.0 / np.hypot(1.0, tx)) < r
+    out &= (np.abs(y) - ty * z) * (1.0 / np.hypot(1.0, ty)) < r
+    return out.T
 
 
 @dataclass(frozen=True)
@@ -330,15 +332,15 @@ class _View:
 def _views(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec],
            far_m: float) -> list[_View]:
     """The cameras' `_View`s of this frame (the ground homographies inverted in one call)."""
-    w2c = [world_to_camera(scene, spec) for spec in specs]
+    w2c = np.stack([world_to_camera(scene, spec) for spec in specs])
     Ks = [_spec_const(spec, far_m).K for spec in specs]
-    g = np.linalg.inv(np.stack([K @ m[:3, [0, 1, 3]] for K, m in zip(Ks, w2c, strict=True)]))
-    out = []
-    for spec, m, K, gi in zip(specs, w2c, Ks, g, strict=True):
-        R, t = m[:3, :3], m[:3, 3]
-        gvis = _visible_groups(scene.groups.sphere, R, t, K, spec.width, spec.height, far_m)
-        out.append(_View(R, t, -R.T @ t, K, spec.width, spec.height, gvis, gi))
-    return out
+    K = np.stack(Ks)
+    g = np.linalg.inv(K @ w2c[:, :3, [0, 1, 3]])
+    R, t = w2c[:, :3, :3], w2c[:, :3, 3]
+    gvis = _visible_groups(scene.groups.sphere, R, t, K,
+                           np.array([(s.width, s.height) for s in specs], float), far_m)
+    return [_View(R[j], t[j], -R[j].T @ t[j], Ks[j], s.width, s.height, gvis[j], g[j])
+            for j, s in enumerate(specs)]
 
 
 def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: float,
@@ -420,11 +422,13 @@ def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: f
         if len(q):
             pts[i, : len(q)] = q
             pts[i, len(q):] = pts[i, len(q) - 1]
-    drawn = nv >= 3
+    dropped = [i for i, q in clipped.items() if len(q) < 3]  # (clipped away)
     ends = np.searchsorted(cam, np.arange(len(views)), "right").tolist()
     out = []
     for s0, s1 in zip([0, *ends[:-1]], ends, strict=True):
-        d = s0 + np.flatnonzero(drawn[s0:s1])
+        d = slice(s0, s1)  # (views of the arrays of all cameras where none is dropped)
+        if any(s0 <= i < s1 for i in dropped):
+            d = s0 + np.flatnonzero(nv[s0:s1] >= 3)
         Pc = max([k, *(len(q) for i, q in clipped.items() if s0 <= i < s1)])
         out.append(ProjectedFaces(idx[d], pts[d, :Pc], nv[d], depth[d], box[:, d], area[d]))
     return out
@@ -634,6 +638,16 @@ def _scratch(h: int, w: int) -> np.ndarray:
     return hit
 
 
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _texture_px(px_per_m: float, x0: float, y0: float) -> np.ndarray:
+    """(2, 3, 3) world ground m -> texture px of levels 0 and 1 (1/4 resolution) of a texture
+    of px_per_m (level 0) whose pixel (0, 0) is at (x0, y0) m (cached, read-only)."""
+    m = np.array([[[s, 0, -x0 * s], [0, s, -y0 * s], [0, 0, 1]] for s in (px_per_m,
+                                                                       px_per_m / 4.0)])
+    m.flags.writeable = False
+    return m
+
+
 def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
                 covered: np.ndarray, gain: float, rgb: np.ndarray,
                 sem: np.ndarray | None) -> list[list[int]]:
@@ -663,9 +677,7 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
         else:
             blocks += [[level, r0, r1, x0, x1] for x0, x1 in cur[1]]
         prev = cur
-    s = tex.px_per_m
-    to_tex = np.array([[[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]]
-                       for sl in (s, s / 4.0)]) @ g_img  # (2, 3, 3): levels 0 and 1
+    to_tex = _texture_px(tex.px_per_m, *tex.origin.tolist()) @ g_img  # (2, 3, 3): levels 0, 1
     at = np.array(blocks, np.int64).reshape(-1, 5)
     m_rgb = _shifted(to_tex[np.maximum(at[:, 0], 0)], at[:, 3], at[:, 1])  # (sky: unused)
     if sem is not None:
