@@ -520,21 +520,6 @@ def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
 BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
 
 
-def _by_camera(mask: np.ndarray, cam: np.ndarray, V: int) -> tuple[np.ndarray, np.ndarray]:
-    """The entries where `mask` (N,) is set, per camera (cam (N,) sorted camera ids < V):
-    (V, M) indices (padded with 0) and (V, M) bool validity, M the most of one camera."""
-    pos = np.flatnonzero(mask)
-    c = cam[pos]
-    count = np.bincount(c, minlength=V)
-    first = np.cumsum(count) - count
-    idx = np.zeros((V, int(count.max(initial=0))), np.int64)
-    ok = np.zeros(idx.shape, bool)
-    col = np.arange(len(pos)) - first[c]
-    idx[c, col] = pos
-    ok[c, col] = True
-    return idx, ok
-
-
 def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.ndarray:
     """Far-to-near sort keys (V, G) m, per camera (cam_xy (V, 2) m), of the groups it sees
     (visible: V arrays of group indices; other groups' keys are +inf).
@@ -545,7 +530,7 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.nd
     ray from the camera to its centre is tested against every big footprint that camera
     sees: a big group the ray crosses before the centre must be drawn after it (key above the
     big one's), one the ray meets beyond the centre before it (key below). All cameras are
-    done together: their (small, big) pairs padded to (V, S, B) arrays."""
+    done together: the (small, big) pairs of every camera in one flat (P,) list."""
     V = len(visible)
     key = np.full((V, len(groups)), np.inf)
     g = np.concatenate(visible)
@@ -558,28 +543,37 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.nd
     k = footprint_distance(o, half)
     key[cv, g] = k
     big = half.max(1) > BIG_M
-    B, okb = _by_camera(big, cv, V)  # (V, b)
-    Sg, oks = _by_camera(~big, cv, V)  # (V, s)
-    # the camera and the rays in each big footprint's frame: axis 0 along, 1 across it
-    c, s = c[B][:, None], s[B][:, None]  # (V, 1, b)
-    o = o[:, B][:, :, None]  # (2, V, 1, b)
-    d = groups.xy[g[Sg]] - cam_xy[:, None]  # (V, s, 2) rays, t = 1 at the centres
-    dx, dy = d[..., :1], d[..., 1:]
-    h = half[B].transpose(2, 0, 1)[:, :, None]  # (2, V, 1, b)
+    bg, sm = np.flatnonzero(big), np.flatnonzero(~big)  # entries (grouped by camera)
+    # each camera's (small, big) pairs, small-major: pair p is (sm[ps[p]], bg[pb[p]])
+    nb = np.bincount(cv[bg], minlength=V)
+    cnt = nb[cv[sm]]  # (s,) pairs of each small entry: its camera's big entries
+    first = np.cumsum(cnt) - cnt
+    ps = np.repeat(np.arange(len(sm)), cnt)
+    pb = np.arange(len(ps)) - np.repeat(first - (np.cumsum(nb) - nb)[cv[sm]], cnt)
+    # the camera and the rays in each big footprint's frame (axis 0 along, 1 across it): per
+    # big entry its axes, the slab offsets -h - o, h - o and its key +- 0.01, taken per pair
+    hb, ob = half[bg].T, o[:, bg]
+    c, s, lo0, hi0, lo1, hi1, kup, kdn = np.stack(
+        [c[bg], s[bg], -hb[0] - ob[0], hb[0] - ob[0], -hb[1] - ob[1], hb[1] - ob[1],
+         k[bg] + 0.01, k[bg] - 0.01]).take(pb, 1)
+    dx, dy = (groups.xy[g[sm]] - cam_xy[cv[sm]]).T.take(ps, 1)  # rays, t = 1 at the centres
     # per slab (along, across) the ray's t interval inside it, t = (+-h - o) / d; a ray
     # parallel to a slab (1 / d infinite) gets (-inf, inf) inside it, an empty one outside
     with np.errstate(divide="ignore", invalid="ignore"):  # (0 * inf: NaN, no hit)
-        ia, ic = 1.0 / (dx * c + dy * s), 1.0 / (dy * c - dx * s)  # (V, s, b)
-        a0, a1 = (-h[0] - o[0]) * ia, (h[0] - o[0]) * ia
-        c0, c1 = (-h[1] - o[1]) * ic, (h[1] - o[1]) * ic
+        ia, ic = 1.0 / (dx * c + dy * s), 1.0 / (dy * c - dx * s)
+        a0, a1, c0, c1 = lo0 * ia, hi0 * ia, lo1 * ic, hi1 * ic
     tmin = np.maximum(np.minimum(a0, a1), np.minimum(c0, c1))
     tmax = np.minimum(np.maximum(a0, a1), np.maximum(c0, c1))
-    hit = (tmax >= np.maximum(tmin, 0.0)) & okb[:, None]
-    kb = k[B][:, None]  # (V, 1, b)
-    lower = np.where(hit & (tmax <= 1.0), kb + 0.01, -np.inf).max(2, initial=-np.inf)
-    upper = np.where(hit & (tmin >= 1.0), kb - 0.01, np.inf).min(2, initial=np.inf)
-    ks = np.maximum(np.minimum(k[Sg], upper), lower)  # (V, s): big ones in front, behind
-    key[cv[Sg[oks]], g[Sg[oks]]] = ks[oks]
+    hit = tmax >= np.maximum(tmin, 0.0)
+    lower, upper = np.full(len(sm), -np.inf), np.full(len(sm), np.inf)
+    if len(ps):  # (per small entry, over its pairs)
+        seg = cnt > 0
+        lower[seg] = np.maximum.reduceat(np.where(hit & (tmax <= 1.0), kup, -np.inf),
+                                         first[seg])
+        upper[seg] = np.minimum.reduceat(np.where(hit & (tmin >= 1.0), kdn, np.inf),
+                                         first[seg])
+    # big ones in front, behind
+    key[cv[sm], g[sm]] = np.maximum(np.minimum(k[sm], upper), lower)
     return key
 
 
