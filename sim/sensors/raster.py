@@ -8,9 +8,10 @@ faces of all cameras first (`painted_faces`), then each camera's drawing (`_draw
    frustum or beyond `far_m`, clips the few that cross the near plane (z = NEAR_M,
    Sutherland-Hodgman) or leave a wide guard band, projects them; each camera orders its
    faces far to near (painter's order by each object's footprint distance, then by part
-   rank); the largest ones (`Occluders`) then mark what painting will cover completely: the
-   faces painted before them that they hide (`hidden_faces`: most of a street's facades and
-   what stands behind them) and the sky and ground tiles (TILE_PX blocks) under them;
+   rank); the largest ones (occluders, `_occlusion`: all cameras together) then mark what
+   painting will cover completely: the faces painted before them that they hide
+   (`hidden_faces`: most of a street's facades and what stands behind them) and the sky and
+   ground tiles (TILE_PX blocks) under them;
 2. ground: the ground is the plane z = 0, so the map's ground texture (see `sim.sensors.scene`)
    is mapped into the image by one homography (`cv2.warpPerspective`; a 1/4 resolution level for
    distant rows), exact per pixel, with no near-plane problem; sky (a vertical gradient)
@@ -280,17 +281,19 @@ def world_to_camera(scene: Scene, spec: CameraSpec) -> np.ndarray:
     return _extrinsics(spec) @ scene.world_to_ego
 
 
-def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray, W: int,
-                    H: int, far_m: float) -> np.ndarray:
-    """(G,) bool: bounding spheres (G, 4) touching the view frustum (near .. far_m)."""
-    c = sphere[:, :3] @ R.T + t
-    r = sphere[:, 3]
-    tx, ty = (W / 2 + 2) / K[0, 0], (H / 2 + 2) / K[1, 1]
-    nx, ny = 1.0 / math.hypot(1.0, tx), 1.0 / math.hypot(1.0, ty)
-    out = (c[:, 2] + r > NEAR_M) & (c[:, 2] - r < far_m)
-    out &= (np.abs(c[:, 0]) - tx * c[:, 2]) * nx < r
-    out &= (np.abs(c[:, 1]) - ty * c[:, 2]) * ny < r
-    return out
+def _visible_groups(sphere: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray,
+                    size: np.ndarray, far_m: float) -> np.ndarray:
+    """(V, G) bool: per camera (R (V, 3, 3), t (V, 3) world -> camera optical frame, K
+    (V, 3, 3) intrinsics, size (V, 2) W, H px), the bounding spheres (G, 4) touching its view
+    frustum (near .. far_m)."""
+    c = (sphere[:, :3] @ R.reshape(-1, 3).T).reshape(-1, len(R), 3) + t  # (G, V, 3)
+    x, y, z = c[..., 0], c[..., 1], c[..., 2]
+    r = sphere[:, 3:]
+    tx, ty = (size[:, 0] / 2 + 2) / K[:, 0, 0], (size[:, 1] / 2 + 2) / K[:, 1, 1]
+    out = (z + r > NEAR_M) & (z - r < far_m)
+    out &= (np.abs(x) - tx * z) * (1.0 / np.hypot(1.0, tx)) < r
+    out &= (np.abs(y) - ty * z) * (1.0 / np.hypot(1.0, ty)) < r
+    return out.T
 
 
 @dataclass(frozen=True)
@@ -329,15 +332,15 @@ class _View:
 def _views(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec],
            far_m: float) -> list[_View]:
     """The cameras' `_View`s of this frame (the ground homographies inverted in one call)."""
-    w2c = [world_to_camera(scene, spec) for spec in specs]
+    w2c = np.stack([world_to_camera(scene, spec) for spec in specs])
     Ks = [_spec_const(spec, far_m).K for spec in specs]
-    g = np.linalg.inv(np.stack([K @ m[:3, [0, 1, 3]] for K, m in zip(Ks, w2c, strict=True)]))
-    out = []
-    for spec, m, K, gi in zip(specs, w2c, Ks, g, strict=True):
-        R, t = m[:3, :3], m[:3, 3]
-        gvis = _visible_groups(scene.groups.sphere, R, t, K, spec.width, spec.height, far_m)
-        out.append(_View(R, t, -R.T @ t, K, spec.width, spec.height, gvis, gi))
-    return out
+    K = np.stack(Ks)
+    g = np.linalg.inv(K @ w2c[:, :3, [0, 1, 3]])
+    R, t = w2c[:, :3, :3], w2c[:, :3, 3]
+    gvis = _visible_groups(scene.groups.sphere, R, t, K,
+                           np.array([(s.width, s.height) for s in specs], float), far_m)
+    return [_View(R[j], t[j], -R[j].T @ t[j], Ks[j], s.width, s.height, gvis[j], g[j])
+            for j, s in enumerate(specs)]
 
 
 def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: float,
@@ -419,11 +422,13 @@ def _project_faces(fs: FaceSet, views: list[_View], far_m: float, min_area_px: f
         if len(q):
             pts[i, : len(q)] = q
             pts[i, len(q):] = pts[i, len(q) - 1]
-    drawn = nv >= 3
+    dropped = [i for i, q in clipped.items() if len(q) < 3]  # (clipped away)
     ends = np.searchsorted(cam, np.arange(len(views)), "right").tolist()
     out = []
     for s0, s1 in zip([0, *ends[:-1]], ends, strict=True):
-        d = s0 + np.flatnonzero(drawn[s0:s1])
+        d = slice(s0, s1)  # (views of the arrays of all cameras where none is dropped)
+        if any(s0 <= i < s1 for i in dropped):
+            d = s0 + np.flatnonzero(nv[s0:s1] >= 3)
         Pc = max([k, *(len(q) for i, q in clipped.items() if s0 <= i < s1)])
         out.append(ProjectedFaces(idx[d], pts[d, :Pc], nv[d], depth[d], box[:, d], area[d]))
     return out
@@ -434,63 +439,71 @@ OCCLUDER_MIN_PX = 64.0  # px^2: smaller faces hide too little to be worth testin
 OCCLUSION_MARGIN_PX = 2.0  # a hidden face stays this far inside its occluder (AA edges)
 
 
-def _image_boxes(pr: ProjectedFaces, W: int, H: int) -> np.ndarray:
-    """(5, n): rows u min, u max, v min, v max of the faces' bounding boxes inside the W x H px
-    image grown by 2 px, and 1 (the row that `Occluders` use for their offsets)."""
-    box = np.ones((5, len(pr.face)))
-    np.clip(pr.box, -2.0, [[W + 2.0], [W + 2.0], [H + 2.0], [H + 2.0]], out=box[:4])
-    return box
+def _edge_planes(o: np.ndarray) -> np.ndarray:
+    """(P, 5, m): the edges of m convex px polygons o (P, 2, m) (vertex-major, padded by
+    repeating the last vertex) as inward unit normals and offsets, arranged so that a box row
+    (u min, u max, v min, v max, 1) @ [p] is the signed distance px of the box corner deepest
+    outside edge p (padding edges: +1e9)."""
+    d = np.concatenate([o[1:], o[:1]]) - o
+    ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
+    ln = np.hypot(dx, dy)
+    edge = ln > 1e-6
+    f = np.sign((ox * dy - oy * dx).sum(0)) / np.where(edge, ln, 1.0)  # orientation / length
+    na, nb = -dy * f, dx * f  # (P, m) inward unit edge normals
+    return np.stack([np.maximum(na, 0.0), np.minimum(na, 0.0), np.maximum(nb, 0.0),
+                     np.minimum(nb, 0.0), np.where(edge, -(na * ox + nb * oy), 1e9)], 1)
 
 
-@dataclass(frozen=True)
-class Occluders:
-    """The m largest faces of a `ProjectedFaces` as convex px polygons that may cover pixel
-    boxes: face (m,) indices into it; lin (P, 5, m): each edge's inward unit normal and
-    offset, arranged so that a box row (u min, u max, v min, v max, 1) @ lin[p] is the signed
-    distance px of the box corner deepest outside edge p (padding edges: +1e9)."""
+def _occlusion(prs: list[ProjectedFaces], orders: list[np.ndarray],
+               sizes: list[tuple[int, int]], tiles: list[np.ndarray],
+               count: int = OCCLUDERS) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """What painting will overwrite completely, per camera j: its faces prs[j] painted in
+    orders[j] (n,) on a sizes[j] = (W, H) px image over the sky and ground tiles tiles[j]
+    (5, t) (`_SpecConst.tile_box`, painted first). Returns, per camera, (n,) bool the faces
+    hidden and (t,) bool the tiles covered.
 
-    face: np.ndarray
-    lin: np.ndarray
-
-    @staticmethod
-    def of(pr: ProjectedFaces, box: np.ndarray, count: int = OCCLUDERS) -> Occluders:
-        """The `count` faces with the largest projected areas inside the image (at least
-        OCCLUDER_MIN_PX) of pr, whose image boxes are `box` (5, n) (`_image_boxes`)."""
-        rank = np.minimum(pr.area, (box[1] - box[0]) * (box[3] - box[2]))
-        occ = np.argsort(-rank, kind="stable")[:count]
-        occ = occ[rank[occ] >= OCCLUDER_MIN_PX]
-        P = int(pr.nv[occ].max()) if len(occ) else 1  # (the rest: repeats of the last vertex)
-        o = pr.pts[occ, :P].transpose(1, 2, 0) * (1.0 / (1 << SHIFT))  # (P, 2, m) px
-        d = np.concatenate([o[1:], o[:1]]) - o
-        ox, oy, dx, dy = o[:, 0], o[:, 1], d[:, 0], d[:, 1]  # (P, m)
-        orient = np.sign((ox * dy - oy * dx).sum(0))
-        ln = np.hypot(dx, dy)
-        edge = ln > 1e-6
-        ln[~edge] = 1.0
-        na, nb = -dy * orient / ln, dx * orient / ln  # (P, m) inward unit edge normals
-        lin = np.zeros((len(na), 5, len(occ)))
-        np.copyto(lin[:, 0], na, where=na > 0)
-        np.copyto(lin[:, 1], na, where=na < 0)
-        np.copyto(lin[:, 2], nb, where=nb > 0)
-        np.copyto(lin[:, 3], nb, where=nb < 0)
-        lin[:, 4] = np.where(edge, -(na * ox + nb * oy), 1e9)
-        return Occluders(occ, lin)
-
-    def inside(self, box: np.ndarray) -> np.ndarray:
-        """(b, m) bool: pixel boxes (5, b) lying at least OCCLUSION_MARGIN_PX inside each
-        occluder."""
-        return (box.T @ self.lin).min(0) >= OCCLUSION_MARGIN_PX
-
-
-def _hidden(pr: ProjectedFaces, order: np.ndarray, box: np.ndarray,
-            occ: Occluders) -> np.ndarray:
-    """(n,) bool: faces (image boxes `box` (5, n)) inside an occluder painted after them."""
-    n = len(pr.face)
-    if len(occ.face) == 0:
-        return np.zeros(n, bool)
-    pos = np.empty(n, np.int64)
-    pos[order] = np.arange(n)
-    return (occ.inside(box) & (pos[:, None] < pos[occ.face][None, :])).any(1)
+    The occluders of a camera are its `count` faces with the largest projected areas inside
+    the image (at least OCCLUDER_MIN_PX); a face is hidden when the part of its bounding box
+    inside the image (grown by 2 px) lies at least OCCLUSION_MARGIN_PX inside an occluder
+    painted after it, a tile when it lies so inside any occluder. All cameras are done
+    together: their faces and tiles padded to (V, 5, M) box arrays, their occluders to
+    (V, count), the signed distances of (P, V, count, M) box corners to occluder edges in one
+    float32 matmul (its rounding, ~1e-4 px, is far below the margin)."""
+    V = len(prs)
+    n = [len(pr.face) for pr in prs]
+    t = [tb.shape[1] for tb in tiles]
+    if not any(n):
+        return [np.zeros(k, bool) for k in n], [np.zeros(k, bool) for k in t]
+    F = max(*n, count)  # columns: F for faces, then the tiles
+    box = np.zeros((V, 5, F + max(t)), np.float32)  # rows u min, u max, v min, v max, 1
+    box[:, 4] = 1.0
+    rank = np.full((V, F), -np.inf)
+    pos = np.full(box[:, 0].shape, -1)  # painter's position; tiles (and padding) first
+    for j, (pr, order, tb) in enumerate(zip(prs, orders, tiles, strict=True)):
+        box[j, :4, : n[j]] = pr.box
+        box[j, :, F: F + t[j]] = tb
+        rank[j, : n[j]] = pr.area
+        pos[j, order] = np.arange(n[j])
+    fb = box[:, :4, :F]  # image boxes grown by 2 px
+    np.maximum(fb, -2.0, out=fb)
+    np.minimum(fb, np.array([[W + 2.0, W + 2.0, H + 2.0, H + 2.0] for W, H in sizes])[:, :, None],
+               out=fb)
+    np.minimum(rank, (fb[:, 1] - fb[:, 0]) * (fb[:, 3] - fb[:, 2]), out=rank)
+    top = np.argpartition(rank, F - count, 1)[:, F - count:]  # (V, count) columns
+    ok = np.take_along_axis(rank, top, 1) >= OCCLUDER_MIN_PX
+    occ = np.where(ok, np.cumsum(n)[:, None] - np.array(n)[:, None] + top, 0).ravel()
+    P = max(pr.pts.shape[1] for pr in prs)
+    pts = np.concatenate([pr.pts if pr.pts.shape[1] == P else
+                          np.pad(pr.pts, ((0, 0), (0, P - pr.pts.shape[1]), (0, 0)), "edge")
+                          for pr in prs])
+    P = int(np.concatenate([pr.nv for pr in prs])[occ].max())  # (the rest: repeats)
+    lin = _edge_planes(pts[occ, :P].transpose(1, 2, 0) * (1.0 / (1 << SHIFT)))
+    lin[:, 4, ~ok.ravel()] = -1e9  # (no occluder: inside nothing)
+    lin = lin.reshape(P, 5, V, count).transpose(0, 2, 3, 1).astype(np.float32)
+    inside = np.matmul(lin, box).min(0) >= OCCLUSION_MARGIN_PX  # (V, count, columns)
+    inside &= pos[:, None] < np.take_along_axis(pos, top, 1)[:, :, None]
+    out = inside.any(1)
+    return ([out[j, : n[j]] for j in range(V)], [out[j, F: F + t[j]] for j in range(V)])
 
 
 def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
@@ -501,26 +514,10 @@ def hidden_faces(pr: ProjectedFaces, order: np.ndarray, W: int, H: int,
     is hidden when the part of its bounding box inside the image (grown by 2 px) lies at
     least OCCLUSION_MARGIN_PX inside one of the `occluders` largest faces painted after it.
     Exact for every output (colour, depth and semantics are painted in the same order)."""
-    box = _image_boxes(pr, W, H)
-    return _hidden(pr, order, box, Occluders.of(pr, box, occluders))
+    return _occlusion([pr], [order], [(W, H)], [np.zeros((5, 0))], occluders)[0][0]
 
 
 BIG_M = 4.0  # groups with a footprint half-extent above this are "big" (buildings, trucks)
-
-
-def _by_camera(mask: np.ndarray, cam: np.ndarray, V: int) -> tuple[np.ndarray, np.ndarray]:
-    """The entries where `mask` (N,) is set, per camera (cam (N,) sorted camera ids < V):
-    (V, M) indices (padded with 0) and (V, M) bool validity, M the most of one camera."""
-    pos = np.flatnonzero(mask)
-    c = cam[pos]
-    count = np.bincount(c, minlength=V)
-    first = np.cumsum(count) - count
-    idx = np.zeros((V, int(count.max(initial=0))), np.int64)
-    ok = np.zeros(idx.shape, bool)
-    col = np.arange(len(pos)) - first[c]
-    idx[c, col] = pos
-    ok[c, col] = True
-    return idx, ok
 
 
 def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.ndarray:
@@ -533,7 +530,7 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.nd
     ray from the camera to its centre is tested against every big footprint that camera
     sees: a big group the ray crosses before the centre must be drawn after it (key above the
     big one's), one the ray meets beyond the centre before it (key below). All cameras are
-    done together: their (small, big) pairs padded to (V, S, B) arrays."""
+    done together: the (small, big) pairs of every camera in one flat (P,) list."""
     V = len(visible)
     key = np.full((V, len(groups)), np.inf)
     g = np.concatenate(visible)
@@ -546,28 +543,37 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.nd
     k = footprint_distance(o, half)
     key[cv, g] = k
     big = half.max(1) > BIG_M
-    B, okb = _by_camera(big, cv, V)  # (V, b)
-    Sg, oks = _by_camera(~big, cv, V)  # (V, s)
-    # the camera and the rays in each big footprint's frame: axis 0 along, 1 across it
-    c, s = c[B][:, None], s[B][:, None]  # (V, 1, b)
-    o = o[:, B][:, :, None]  # (2, V, 1, b)
-    d = groups.xy[g[Sg]] - cam_xy[:, None]  # (V, s, 2) rays, t = 1 at the centres
-    dx, dy = d[..., :1], d[..., 1:]
-    h = half[B].transpose(2, 0, 1)[:, :, None]  # (2, V, 1, b)
+    bg, sm = np.flatnonzero(big), np.flatnonzero(~big)  # entries (grouped by camera)
+    # each camera's (small, big) pairs, small-major: pair p is (sm[ps[p]], bg[pb[p]])
+    nb = np.bincount(cv[bg], minlength=V)
+    cnt = nb[cv[sm]]  # (s,) pairs of each small entry: its camera's big entries
+    first = np.cumsum(cnt) - cnt
+    ps = np.repeat(np.arange(len(sm)), cnt)
+    pb = np.arange(len(ps)) - np.repeat(first - (np.cumsum(nb) - nb)[cv[sm]], cnt)
+    # the camera and the rays in each big footprint's frame (axis 0 along, 1 across it): per
+    # big entry its axes, the slab offsets -h - o, h - o and its key +- 0.01, taken per pair
+    hb, ob = half[bg].T, o[:, bg]
+    c, s, lo0, hi0, lo1, hi1, kup, kdn = np.stack(
+        [c[bg], s[bg], -hb[0] - ob[0], hb[0] - ob[0], -hb[1] - ob[1], hb[1] - ob[1],
+         k[bg] + 0.01, k[bg] - 0.01]).take(pb, 1)
+    dx, dy = (groups.xy[g[sm]] - cam_xy[cv[sm]]).T.take(ps, 1)  # rays, t = 1 at the centres
     # per slab (along, across) the ray's t interval inside it, t = (+-h - o) / d; a ray
     # parallel to a slab (1 / d infinite) gets (-inf, inf) inside it, an empty one outside
     with np.errstate(divide="ignore", invalid="ignore"):  # (0 * inf: NaN, no hit)
-        ia, ic = 1.0 / (dx * c + dy * s), 1.0 / (dy * c - dx * s)  # (V, s, b)
-        a0, a1 = (-h[0] - o[0]) * ia, (h[0] - o[0]) * ia
-        c0, c1 = (-h[1] - o[1]) * ic, (h[1] - o[1]) * ic
+        ia, ic = 1.0 / (dx * c + dy * s), 1.0 / (dy * c - dx * s)
+        a0, a1, c0, c1 = lo0 * ia, hi0 * ia, lo1 * ic, hi1 * ic
     tmin = np.maximum(np.minimum(a0, a1), np.minimum(c0, c1))
     tmax = np.minimum(np.maximum(a0, a1), np.maximum(c0, c1))
-    hit = (tmax >= np.maximum(tmin, 0.0)) & okb[:, None]
-    kb = k[B][:, None]  # (V, 1, b)
-    lower = np.where(hit & (tmax <= 1.0), kb + 0.01, -np.inf).max(2, initial=-np.inf)
-    upper = np.where(hit & (tmin >= 1.0), kb - 0.01, np.inf).min(2, initial=np.inf)
-    ks = np.maximum(np.minimum(k[Sg], upper), lower)  # (V, s): big ones in front, behind
-    key[cv[Sg[oks]], g[Sg[oks]]] = ks[oks]
+    hit = tmax >= np.maximum(tmin, 0.0)
+    lower, upper = np.full(len(sm), -np.inf), np.full(len(sm), np.inf)
+    if len(ps):  # (per small entry, over its pairs)
+        seg = cnt > 0
+        lower[seg] = np.maximum.reduceat(np.where(hit & (tmax <= 1.0), kup, -np.inf),
+                                         first[seg])
+        upper[seg] = np.minimum.reduceat(np.where(hit & (tmin >= 1.0), kdn, np.inf),
+                                         first[seg])
+    # big ones in front, behind
+    key[cv[sm], g[sm]] = np.maximum(np.minimum(k[sm], upper), lower)
     return key
 
 
@@ -626,16 +632,27 @@ def _scratch(h: int, w: int) -> np.ndarray:
     return hit
 
 
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _texture_px(px_per_m: float, x0: float, y0: float) -> np.ndarray:
+    """(2, 3, 3) world ground m -> texture px of levels 0 and 1 (1/4 resolution) of a texture
+    of px_per_m (level 0) whose pixel (0, 0) is at (x0, y0) m (cached, read-only)."""
+    m = np.array([[[s, 0, -x0 * s], [0, s, -y0 * s], [0, 0, 1]] for s in (px_per_m,
+                                                                       px_per_m / 4.0)])
+    m.flags.writeable = False
+    return m
+
+
 def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.ndarray,
                 covered: np.ndarray, gain: float, rgb: np.ndarray,
-                sem: np.ndarray | None) -> None:
+                sem: np.ndarray | None) -> list[list[int]]:
     """Paint the sky image `sky` (H, W, 3) into the sky rows of rgb (H, W, 3) and map the
     ground texture into its ground rows, times `gain` (the ground's light), (and its classes
     into sem (H, W) when given) through g_img (3, 3) (image px -> world ground m), except on
     the tiles `covered` (b c,) bool (`_SpecConst.tile_box`) that faces will paint over: each
     band of tile rows is done as runs of free tiles, and runs repeating the band above extend
     its blocks downwards. A ground block is warped (4 channels) into a scratch image, then
-    converted to RGB in place."""
+    converted to RGB in place. Returns the blocks painted: [level (SKY_LEVEL, texture level),
+    first row, end row, first column, end column] each."""
     nb, nc = len(sc.bands), len(sc.col_edges) - 1
     free = np.zeros((nb, nc + 2), np.int8)
     free[:, 1:-1] = ~covered.reshape(nb, nc)
@@ -654,9 +671,7 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
         else:
             blocks += [[level, r0, r1, x0, x1] for x0, x1 in cur[1]]
         prev = cur
-    s = tex.px_per_m
-    to_tex = np.array([[[sl, 0, -tex.origin[0] * sl], [0, sl, -tex.origin[1] * sl], [0, 0, 1]]
-                       for sl in (s, s / 4.0)]) @ g_img  # (2, 3, 3): levels 0 and 1
+    to_tex = _texture_px(tex.px_per_m, *tex.origin.tolist()) @ g_img  # (2, 3, 3): levels 0, 1
     at = np.array(blocks, np.int64).reshape(-1, 5)
     m_rgb = _shifted(to_tex[np.maximum(at[:, 0], 0)], at[:, 3], at[:, 1])  # (sky: unused)
     if sem is not None:
@@ -675,6 +690,21 @@ def _background(tex: GroundTexture, sc: _SpecConst, g_img: np.ndarray, sky: np.n
         if sem is not None:
             cv2.warpPerspective(tex.semantic, m_sem[i], (x1 - x0, r1 - r0),
                                 dst=sem[r0:r1, x0:x1], **_WARP_NEAREST)
+    return blocks
+
+
+def _haze(sc: _SpecConst, sky: np.ndarray, blocks: list[list[int]], rgb: np.ndarray) -> None:
+    """Blend the ground of rgb (H, W, 3) into the horizon colour of the sky image `sky`
+    (H, W, 3) by `_SpecConst.haze_weights`, on the ground blocks painted (`_background`) only:
+    the tiles left out are painted over by faces."""
+    h0, h1 = sc.haze_rows
+    w0, w1 = sc.haze_weights
+    for level, r0, r1, x0, x1 in blocks:
+        a, b = max(r0, h0), min(r1, h1)
+        if a < b and level != SKY_LEVEL:
+            out = rgb[a:b, x0:x1]
+            cv2.blendLinear(out, sky[a:b, x0:x1], w0[a - h0: b - h0, x0:x1],
+                            w1[a - h0: b - h0, x0:x1], dst=out)
 
 
 def _polygons(pr: ProjectedFaces, order: np.ndarray) -> list[np.ndarray]:
@@ -713,26 +743,26 @@ def _render(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], look
     (`painted_faces`, one geometry pass), then each camera's drawing (`_draw`), in order."""
     views = _views(scene, specs, far_m)
     painted = _painted(scene, views, far_m, min_area_px, math.inf if look.night else detail_m)
-    return [_draw(scene, spec, v, look, pr, order, rng, depth, semantic, far_m, antialias)
-            for spec, v, (pr, order) in zip(specs, views, painted, strict=True)]
+    prs, orders = [p[0] for p in painted], [p[1] for p in painted]
+    hidden, covered = _occlusion(prs, orders, [(s.width, s.height) for s in specs],
+                                 [_spec_const(s, far_m).tile_box for s in specs])
+    return [_draw(scene, spec, v, look, pr, order[~hid[order]], cov, rng, depth, semantic,
+                  far_m, antialias)
+            for spec, v, pr, order, hid, cov in zip(specs, views, prs, orders, hidden, covered,
+                                                    strict=True)]
 
 
 def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: ProjectedFaces,
-          order: np.ndarray, rng: np.random.Generator | None, depth: bool, semantic: bool,
-          far_m: float, antialias: bool) -> CameraImage:
+          order: np.ndarray, covered: np.ndarray, rng: np.random.Generator | None, depth: bool,
+          semantic: bool, far_m: float, antialias: bool) -> CameraImage:
     """Draw one camera's image (its `view` of this frame) from its painted faces `pr` in
-    painter's `order` (n,) (`painted_faces`): faces hidden by later ones skipped, then sky
-    and ground, the faces, the weather's post pass (see `render_camera` for the arguments)."""
+    painter's `order` (m,) (`painted_faces`, less the faces hidden by later ones): sky and
+    ground except on the tiles `covered` (b c,) bool (`_occlusion`), the faces, the
+    weather's post pass (see `render_camera` for the arguments)."""
     W, H = spec.width, spec.height
     sc = _spec_const(spec, far_m)
     fog = has_fog(look)
     sheen = look.road_specular > 0
-
-    # ---- faces (first: the ground skips the tiles that the largest faces will cover)
-    fs = scene.faces
-    box = _image_boxes(pr, W, H)
-    occ = Occluders.of(pr, box)
-    order = order[~_hidden(pr, order, box, occ)[order]]
 
     # ---- sky and ground
     sky = _sky(spec, look, sc.row_ground)
@@ -742,8 +772,8 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
         sem = np.empty((H, W), np.uint8)
         sem[: sc.row_ground] = SemanticClass.SKY
     gain = look.ambient * (1.0 - look.road_darkening)
-    _background(scene.static.texture, sc, view.ground, sky, occ.inside(sc.tile_box).any(1),
-                1.0 if look.night else gain, rgb, sem)
+    blocks = _background(scene.static.texture, sc, view.ground, sky, covered,
+                         1.0 if look.night else gain, rgb, sem)
     g = rgb[sc.row_ground:]
     # Per-pixel weights (rows, W) are spread to the 3 channels (cvtColor) before they multiply
     # the (rows, W, 3) float image: numpy broadcasting over a last axis of 3 is ~3x slower.
@@ -764,9 +794,7 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
         cv2.multiply(d, cv2.cvtColor(a, cv2.COLOR_GRAY2RGB), dst=d)
         cv2.subtract(lit, d, dst=lit)
         np.copyto(g, lit, casting="unsafe")
-    h0, h1 = sc.haze_rows
-    if h1 > h0:  # ground rows: the sky image there is the horizon colour
-        cv2.blendLinear(rgb[h0:h1], sky[h0:h1], *sc.haze_weights, dst=rgb[h0:h1])
+    _haze(sc, sky, blocks, rgb)
     if sc.row_all_ground > sc.row_ground:  # rows holding both sky and ground
         r0, r1 = sc.row_ground, sc.row_all_ground
         skyp = ~sc.ground_mask[r0:r1]
@@ -779,6 +807,7 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
 
     # ---- painting
     if len(order):
+        fs = scene.faces
         polys = _polygons(pr, order)
         face = pr.face[order]
         cols = fs.rgb[face]
