@@ -549,7 +549,7 @@ class Traffic:
             self._refresh_lanes()
         self._tick += 1
         if self._tick % max(1, round(cfg.lane_change_every_s / dt)) == 0 and len(self) == n:
-            self._lane_changes(gap, v_lead, s_lane, s_rear, occ_s[order])
+            self._lane_changes(gap, v_lead, s_lane, s_rear, occ_s[order], s_v)
         self._update_pose()
 
     def _grant(self, ask: np.ndarray, occ_lane: np.ndarray, occ_half: np.ndarray,
@@ -647,10 +647,12 @@ class Traffic:
             self._keep(keep)
 
     def _lane_changes(self, gap: np.ndarray, v_lead: np.ndarray, s_lane: np.ndarray,
-                      s_rear: np.ndarray, s_s: np.ndarray) -> None:
+                      s_rear: np.ndarray, s_s: np.ndarray, s_v: np.ndarray) -> None:
         """Discretionary lane changes past a slow leader and forced ones off ending merge lanes,
-        when the target lane has a safe gap ahead and behind. s_lane / s_rear / s_s: the sorted
-        occupancy (lane, rear arc length, centre arc length)."""
+        when the target lane has a safe gap ahead and behind (behind: also room for the
+        occupant there to slow to the changer's speed at the comfortable deceleration). s_lane
+        / s_rear / s_s / s_v: the sorted occupancy (lane, rear arc length, centre arc length,
+        speed)."""
         lt, cfg = self.lt, self.cfg
         lane = self.lane
         ok = (self.kind == ActorKind.VEHICLE) & (self.d == 0.0) & ~self.is_conn[lane]
@@ -675,7 +677,9 @@ class Traffic:
             pb = np.maximum(pos - 1, 0)
             has_back = (pos > 0) & (s_lane[pb] == tc)
             back_gap = np.where(has_back, (s - half) - (s_s[pb] + 2.5), FAR)
-            back_ok = back_gap > np.maximum(cfg.min_gap_m + 1.0 * v, 5.0)
+            closing = np.where(has_back, np.maximum(s_v[pb] - v, 0.0), 0.0)
+            back_ok = back_gap > np.maximum(cfg.min_gap_m + 1.0 * v, 5.0) + closing ** 2 / (
+                2.0 * cfg.comfort_decel_mps2)
             go = (target >= 0) & lead_ok & back_ok & (self.d[rows] == 0.0)
             for r in np.flatnonzero(go):
                 i = rows[r]

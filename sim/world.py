@@ -189,17 +189,27 @@ class World:
                                                                      math.sin(e.heading))
         z = np.concatenate([ego_z if ego_free else self._empty,
                             sc.xy[:, 0] + 1j * sc.xy[:, 1], w.xy[road, 0] + 1j * w.xy[road, 1]])
+        lanes = self._ego_lanes() if on_lane else []
         return {
-            "lane": np.array([self.ego_lane] if on_lane else [], np.int64),
-            "s": np.array([self.ego_s] if on_lane else []),
-            "v": np.array([e.speed] if on_lane else []),
-            "half": self._ego_half if on_lane else self._empty,
+            "lane": np.array(lanes, np.int64),
+            "s": np.full(len(lanes), self.ego_s),
+            "v": np.full(len(lanes), e.speed),
+            "half": np.repeat(self._ego_half, len(lanes)),
             "z": z,
             "r_free": np.concatenate([self._ego_r if ego_free else self._empty,
                                       sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
             "swing": np.concatenate([np.ones(len(ego_z) if ego_free else 0, bool),
                                      sc.kind != ActorKind.VEHICLE, np.ones(len(road), bool)]),
         }
+
+    def _ego_lanes(self) -> list[int]:
+        """The lanes the ego occupies: its lane, and the same-direction lane beside it once its
+        body crosses the line between them (changing lanes), where traffic must see it too."""
+        lt = self.map.lanes
+        lane = self.ego_lane
+        over = abs(self.ego_d) - (lt.width[lane] - self.config.ego.width_m) / 2
+        beside = int((lt.right if self.ego_d > 0 else lt.left)[lane])
+        return [lane, beside] if over > 0 and beside >= 0 else [lane]
 
     def script_crossing(self, kind: ActorKind, start_xy: np.ndarray, end_xy: np.ndarray,
                         speed_mps: float, delay_s: float = 0.0) -> int:

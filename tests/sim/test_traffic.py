@@ -419,3 +419,46 @@ def test_a_lane_change_pauses_while_the_car_stands() -> None:
         w.step(0.0, 0.0, 1.0)
     assert tr.d[row(tr, a)] == pytest.approx(1.75 - 10 * tr.cfg.lat_speed_mps * w.dt)
     assert heading_off_lane() == pytest.approx(math.atan2(tr.cfg.lat_speed_mps, 10.0), abs=0.02)
+
+
+def _two_lane_road(w: World) -> tuple[int, int]:
+    """A long straight same-direction lane pair (lane, its right neighbour) of a map."""
+    lt = w.map.lanes
+    lane = int(np.flatnonzero((lt.kind == LaneKind.DRIVING) & (lt.junction < 0)
+                              & (lt.right >= 0) & (lt.length > 300.0))[0])
+    return lane, int(lt.right[lane])
+
+
+@pytest.mark.parametrize("fast_behind", [False, True])
+def test_no_lane_change_in_front_of_a_fast_car_closing_in(fast_behind: bool) -> None:
+    """A car stuck behind a slow leader changes lanes, but not in front of a car closing in
+    fast on the target lane (30 m behind, 17 m/s faster: it could not slow down in time at the
+    comfortable deceleration; the gap rule alone, 2 m + 1 s x speed, let the car cut in)."""
+    w = quiet_world("highway")
+    clear(w)
+    tr = w.traffic
+    lane, target = _two_lane_road(w)
+    lead = place(tr, [lane], 130.0, 4.0, v_des=4.0)  # the slow leader, 25 m ahead
+    a = place(tr, [lane], 100.0, 8.0, v_des=25.0)
+    every = round(tr.cfg.lane_change_every_s / w.dt)
+    while tr._tick % every != every - 1:  # the next step decides lane changes
+        w.step(0.0, 0.0, 1.0)
+        tr.override(lead, s=130.0, v=4.0)
+        tr.override(a, s=100.0, v=8.0)
+    if fast_behind:
+        place(tr, [target], 70.0, 25.0, v_des=25.0)
+    w.step(0.0, 0.0, 1.0)
+    assert (tr.lane[row(tr, a)] == target) != fast_behind
+
+
+def test_an_ego_across_the_lane_line_occupies_both_lanes() -> None:
+    """Traffic sees the ego on the lane beside its own once its body crosses the line between
+    them (changing lanes), not while it keeps inside its lane."""
+    w = quiet_world("highway")
+    clear(w)
+    lt = w.map.lanes
+    lane, right = _two_lane_road(w)
+    for d, lanes in ((0.5, [lane]), (1.2, [lane, right])):
+        xy, h = lt.pose(np.array([lane]), np.array([150.0]), np.array([d]))
+        w.reset(0, xy[0], float(h[0]))
+        assert w.ego_lane == lane and w._external()["lane"].tolist() == lanes
