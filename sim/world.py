@@ -50,7 +50,6 @@ class World:
         self.collisions = CollisionDetector(self.map)
         self.traffic = Traffic(self.map, config.traffic)
         self.dt = DT
-        self._ego_half = np.array([config.ego.length_m / 2])
         reach = (config.ego.length_m - config.ego.width_m) / 2
         self._ego_disc_offsets = np.array([reach, 0.0, -reach])
         self._ego_r = np.full(3, config.ego.width_m / 2 + 0.2)
@@ -194,7 +193,7 @@ class World:
             "lane": np.array(lanes, np.int64),
             "s": np.full(len(lanes), self.ego_s),
             "v": np.full(len(lanes), e.speed),
-            "half": np.repeat(self._ego_half, len(lanes)),
+            "half": np.full(len(lanes), self.config.ego.length_m / 2),
             "z": z,
             "r_free": np.concatenate([self._ego_r if ego_free else self._empty,
                                       sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
