@@ -25,7 +25,10 @@ class GenerateConfig:
     a scenario places it), so it arrives at driving speed; trigger_timeout_s: a
     scenario whose trigger the ego has not reached by then (simulated s) records nothing;
     record_s: the recording window after the trigger (s; cut at the next scenario's trigger
-    point); shard_mb: shards are closed once they hold this many MB; seed: the base of every
+    point); record_lead_in: record the lead-in before the trigger too, from the run's start
+    (its samples' timestamps are negative; with start_speed_share 0 these are the standing
+    starts on an open road that a closed-loop agent meets at a route's start, and that the
+    trigger windows alone never show); shard_mb: shards are closed once they hold this many MB; seed: the base of every
     job's seed (so a dataset is a function of its routes, this config and this seed).
     """
 
@@ -39,6 +42,7 @@ class GenerateConfig:
     start_speed_share: float = 0.8
     trigger_timeout_s: float = 60.0
     record_s: float = 20.0
+    record_lead_in: bool = False
     shard_mb: float = 256.0
     seed: int = 0
 

@@ -1,10 +1,12 @@
 """Recording samples while a scenario runs: `SampleRecorder` is the route runner's step hook
 (scenarios.runner `on_step`); it renders the sensors at 2 Hz inside the scenario's recording
-window and keeps one row per sample (dataset.schema), then `table()` gives the Arrow table.
+window (and in the lead-in before it with `GenerateConfig.record_lead_in`) and keeps one row
+per sample (dataset.schema), then `table()` gives the Arrow table.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import cv2
@@ -67,18 +69,25 @@ class SampleRecorder:
         if sc not in scenarios:
             self.status = LEFT_OUT
             return True
+        if self._every is None:
+            self._every = round(1.0 / (SAMPLE_HZ * world.dt))
+        tick = round(world.t / world.dt)  # (the lead-in's samples keep one cadence from it)
         if sc.t_trigger is None:
             if world.t >= self.cfg.trigger_timeout_s:
                 self.status = TRIGGER_TIMEOUT
+                self.rows.clear()  # (a lead-in without its scenario is not kept)
                 return True
+            if self.cfg.record_lead_in and tick % self._every == 0:
+                self.rows.append(self._sample(world, driver.last_cot, control, math.nan))
             return False
-        if self._every is None:
-            self._every = round(1.0 / (SAMPLE_HZ * world.dt))
+        if self.rows and math.isnan(self.rows[0]["timestamp"]):  # the lead-in's, now known
+            for r in self.rows:
+                r["timestamp"] = r["sim_time"] - float(sc.t_trigger)
         k = round((world.t - sc.t_trigger) / world.dt)
         if k * world.dt >= self.cfg.record_s - 1e-9 or sc.ego_arc >= self.next_trigger_arc_m:
             self.status = RECORDED
             return True
-        if k % self._every == 0:
+        if (tick if self.cfg.record_lead_in else k) % self._every == 0:
             self.rows.append(self._sample(world, driver.last_cot, control,
                                           float(world.t - sc.t_trigger)))
         return False

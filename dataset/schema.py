@@ -4,8 +4,8 @@ that `meta/info.json` stores (dtype, shape, class names).
 Columns (P: perceived actors in that row, N: LiDAR returns in that row):
   ids         scenario_id str, episode_index i32 (the scenario's index in meta/scenarios.parquet),
               frame_index i32 (sample index inside the scenario), index i64 (global row index
-              over the whole dataset), timestamp f32 (s since the scenario's trigger),
-              sim_time f32 (s since the world reset)
+              over the whole dataset), timestamp f32 (s since the scenario's trigger;
+              negative in a recorded lead-in), sim_time f32 (s since the world reset)
   cameras     one binary column per camera id (CAM_FRONT, ...): JPEG bytes, RGB, at the
               dataset's resolution and JPEG quality (lossy: match the quality at inference)
   lidar       list<fixed_size_list<f32, 4>> (N, 4): x, y, z m in the sensor frame, intensity

@@ -171,3 +171,22 @@ def test_generated_dataset_validates(tiny, capsys):
     out, _ = tiny
     assert validate([str(out)]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["ok"] is True
+
+
+def test_lead_in_recording_gives_a_standing_start_before_the_trigger(tiny, routes_xml):
+    """record_lead_in with start_speed_share 0: the job's rows begin at the run's start with the
+    ego at rest, before the trigger (negative timestamps), then go on into a trigger window as
+    long as without the lead-in, on one 2 Hz cadence (clips stay evenly spaced)."""
+    out, _ = tiny
+    job = plan_jobs(read_routes(routes_xml), routes_xml.stem)[1]
+    cfg = replace(TINY, start_speed_share=0.0)
+    plain = run_job(job, cfg).table
+    lead = run_job(job, replace(cfg, record_lead_in=True)).table
+    ts = np.asarray(lead.column("timestamp").to_numpy())
+    n_lead = int((ts < 0).sum())
+    assert n_lead >= 2 and lead.num_rows - n_lead == plain.num_rows > 0
+    assert float(lead.column("sim_time")[0].as_py()) < 0.5
+    assert float(lead.column("ego_speed_kmh")[0].as_py()) < 1.0
+    np.testing.assert_allclose(np.diff(ts), 0.5, atol=1e-4)
+    assert 0.0 <= ts[n_lead] < 0.5 and ts[-1] < cfg.record_s
+    assert lead.column("frame_index").to_pylist() == list(range(lead.num_rows))
