@@ -28,8 +28,9 @@ class GenerateConfig:
     point); record_lead_in: record the lead-in before the trigger too, from the run's start
     (its samples' timestamps are negative; with start_speed_share 0 these are the standing
     starts on an open road that a closed-loop agent meets at a route's start, and that the
-    trigger windows alone never show); shard_mb: shards are closed once they hold this many MB; seed: the base of every
-    job's seed (so a dataset is a function of its routes, this config and this seed).
+    trigger windows alone never show); shard_mb: shards are closed once they hold this many
+    MB; seed: the base of every job's seed (so a dataset is a function of its routes, this
+    config and this seed).
     """
 
     resolution: tuple[int, int] = (704, 384)

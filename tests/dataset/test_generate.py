@@ -20,7 +20,7 @@ import pytest
 
 from dataset.generate import generate
 from dataset.jobs import plan_jobs, run_job
-from dataset.record import RECORDED
+from dataset.record import RECORDED, TRIGGER_TIMEOUT
 from dataset.schema import SCHEMA_VERSION, row_schema
 from dataset.shards import PART_SUFFIX
 from scenarios.route_file import read_routes
@@ -173,11 +173,10 @@ def test_generated_dataset_validates(tiny, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["ok"] is True
 
 
-def test_lead_in_recording_gives_a_standing_start_before_the_trigger(tiny, routes_xml):
+def test_lead_in_recording_gives_a_standing_start_before_the_trigger(routes_xml):
     """record_lead_in with start_speed_share 0: the job's rows begin at the run's start with the
     ego at rest, before the trigger (negative timestamps), then go on into a trigger window as
     long as without the lead-in, on one 2 Hz cadence (clips stay evenly spaced)."""
-    out, _ = tiny
     job = plan_jobs(read_routes(routes_xml), routes_xml.stem)[1]
     cfg = replace(TINY, start_speed_share=0.0)
     plain = run_job(job, cfg).table
@@ -190,3 +189,11 @@ def test_lead_in_recording_gives_a_standing_start_before_the_trigger(tiny, route
     np.testing.assert_allclose(np.diff(ts), 0.5, atol=1e-4)
     assert 0.0 <= ts[n_lead] < 0.5 and ts[-1] < cfg.record_s
     assert lead.column("frame_index").to_pylist() == list(range(lead.num_rows))
+
+
+def test_lead_in_of_a_scenario_never_triggered_is_not_kept(routes_xml):
+    """A trigger timeout records nothing, the lead-in's samples included."""
+    job = plan_jobs(read_routes(routes_xml), routes_xml.stem)[1]
+    res = run_job(job, replace(TINY, record_lead_in=True, start_speed_share=0.0,
+                               trigger_timeout_s=1.0))
+    assert res.meta["termination"] == TRIGGER_TIMEOUT and res.table.num_rows == 0
