@@ -25,9 +25,8 @@ from expert.route_view import RouteView, to_ego
 from sim.actors import ActorTable
 from sim.map import LaneTable
 from sim.route import Route
-from sim.types import ActorKind, RoadOption
+from sim.types import ActorKind, RoadOption, Role
 
-EMERGENCY_ROLE = 2
 ALIGNED_COS = math.cos(math.radians(45))
 SIDES = (1, -1)  # right first (the usual side to pull over to), then left
 CHANGING = 0.02  # m of lateral shift per m of route: a lane change's stretch
@@ -129,7 +128,7 @@ class EmergencyYield:
         """Row of the nearest emergency vehicle behind the ego in its lane that must be let by
         (`YieldThresholds`), -1 when none."""
         cfg = self.cfg
-        rows = 1 + np.flatnonzero(table.role[1:] == EMERGENCY_ROLE)
+        rows = 1 + np.flatnonzero(table.role[1:] == Role.EMERGENCY)
         if len(rows) == 0:
             return -1
         e_h, e_v = float(table.heading[0]), float(table.speed[0])

@@ -68,7 +68,7 @@ import numpy as np
 
 from sim.geometry import boxes_overlap, segments_intersect
 from sim.route import Route
-from sim.types import ActorKind, LightState
+from sim.types import BACKGROUND_ROLES, ActorKind, LightState, Role
 
 COLLISION_PEDESTRIAN = "collisions_pedestrian"
 COLLISION_VEHICLE = "collisions_vehicle"
@@ -437,8 +437,6 @@ class MinSpeedCriterion(Criterion):
     """Ego mean speed against the background traffic's mean speed, per route checkpoint (the
     leaderboard's MinimumSpeedRouteTest; rules in the module docstring)."""
 
-    BACKGROUND_ROLES: ClassVar[tuple[int, ...]] = (0, 3)  # background cars and trucks
-
     def __init__(self, progress: RouteProgress, cfg: CriteriaConfig) -> None:
         super().__init__()
         self.progress, self.cfg = progress, cfg
@@ -470,7 +468,7 @@ class MinSpeedCriterion(Criterion):
             self._close(world)
             self.last_m = done_m
         a = world.actors()
-        traffic = ((a.id != 0) & np.isin(a.role, self.BACKGROUND_ROLES)
+        traffic = ((a.id != 0) & np.isin(a.role, BACKGROUND_ROLES)
                    & ((a.kind == ActorKind.VEHICLE) | (a.kind == ActorKind.BICYCLE)))
         if traffic.any():
             self.ego_sum += float(world.ego.speed)
@@ -495,7 +493,7 @@ class YieldEmergencyCriterion(Criterion):
 
     def update(self, world, events: Sequence) -> None:
         a = world.actors()
-        ev = a.role == 2
+        ev = a.role == Role.EMERGENCY
         if not ev.any() and not self.since:
             return
         lane = world.ego_lane

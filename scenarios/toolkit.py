@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim.route import Route
-from sim.types import ActorKind, LaneKind
+from sim.types import BACKGROUND_ROLES, ActorKind, LaneKind, Role
 
 TRAFFIC_LAT_MPS = 1.0  # traffic's lane-change slide speed (TrafficConfig.lat_speed_mps)
 
@@ -64,7 +64,8 @@ def approach(lt, lane: int, s: float, back_m: float, then: list[int]) -> tuple[l
 
 
 def place_on_route(world, route: Route, i: int, v: float, v_des: float | None = None,
-                   role: int = 1, d: float = 0.0, kind: ActorKind = ActorKind.VEHICLE) -> int:
+                   role: int = Role.SCENARIO, d: float = 0.0,
+                   kind: ActorKind = ActorKind.VEHICLE) -> int:
     """A traffic actor on the route's lane at route point `i`, following the route."""
     lt = world.map.lanes
     return world.traffic.place(route_path(route, lt, i), float(route.s[i]), v, v_des=v_des,
@@ -136,7 +137,7 @@ def road_traffic_ahead(world, route: Route, i0: int, i1: int, radius_m: float) -
     h = float(route.heading[i0])
     ahead = rel[:, 0] * np.cos(h) + rel[:, 1] * np.sin(h) > 0.0
     keep = ahead & (np.hypot(rel[:, 0], rel[:, 1]) <= radius_m) & np.isin(tr.lane, list(lanes))
-    keep &= ((tr.role == 0) | (tr.role == 3)) & (tr.kind == ActorKind.VEHICLE)
+    keep &= np.isin(tr.role, BACKGROUND_ROLES) & (tr.kind == ActorKind.VEHICLE)
     return [int(a) for a in tr.id[keep]]
 
 
@@ -277,7 +278,7 @@ class ActorFlow:
         if (near & (a.kind != ActorKind.PEDESTRIAN)).any():
             return
         v = min(self.speed, float(tr.lane_vmax[self.path[0]]))
-        aid = tr.place(self.path, self.s, v, v_des=self.speed, kind=self.kind, role=1)
+        aid = tr.place(self.path, self.s, v, v_des=self.speed, kind=self.kind, role=Role.SCENARIO)
         self.spawned.append((aid, float(world.t), self.next_gap))
         self.ids.append(aid)
         self.next_gap = float(self.rng.uniform(*self.gap))

@@ -20,7 +20,7 @@ from scenarios.toolkit import (
     side_lane,
     standing,
 )
-from sim.types import ActorKind, JunctionControl, LaneKind, LightState, RoadOption
+from sim.types import ActorKind, JunctionControl, LaneKind, LightState, RoadOption, Role
 
 KMH = 1 / 3.6
 
@@ -271,7 +271,7 @@ class _Runner(Scenario):
         hold = float(lt.hold_s[entry]) if not np.isnan(lt.hold_s[entry]) else float(
             lt.length[entry])
         path, s = approach(lt, entry, hold, v * t_arrive, [self.cross, exit_of(lt, self.cross)])
-        self.runner = world.traffic.place(path, s, v, v_des=v, role=2, granted=True,
+        self.runner = world.traffic.place(path, s, v, v_des=v, role=Role.EMERGENCY, granted=True,
                                           length=5.2, width=2.0)
         self.actors.append(self.runner)
 

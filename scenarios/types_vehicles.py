@@ -23,7 +23,7 @@ from scenarios.toolkit import (
     upstream,
 )
 from sim.map import PropKind
-from sim.types import ActorKind, LaneKind
+from sim.types import ActorKind, LaneKind, Role
 
 SPOT_BEHIND_M = 5.0  # map parked cars kept this far behind the ego's spot (m)
 SPOT_AHEAD_M = 11.0  # and this far ahead: room to pull out (m)
@@ -251,7 +251,7 @@ class HardBreakRoute(Scenario):
         speed = self.p("speed")
         v = float(world.map.lanes.speed_limit[self.route.lanes[i]]) if speed is None else float(
             speed)
-        self.lead = place_on_route(world, self.route, i, v, v_des=v, role=0)
+        self.lead = place_on_route(world, self.route, i, v, v_des=v, role=Role.BACKGROUND)
         self.actors.append(self.lead)
         # actor id -> (arc length m, lane) where it came to a stop (None while braking)
         self.stopping: dict[int, tuple[float, int] | None] | None = None
@@ -354,7 +354,7 @@ class YieldToEmergencyVehicle(Scenario):
         path = successor_path(lt, path + ahead)
         limit = float(lt.speed_limit[lane])
         self.ev = world.traffic.place(path, s0, limit, v_des=float(
-            self.p("speed_ratio")) * limit, role=2, length=5.5, width=2.1)
+            self.p("speed_ratio")) * limit, role=Role.EMERGENCY, length=5.5, width=2.1)
         self.actors.append(self.ev)
 
 

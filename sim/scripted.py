@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim.actors import ActorTable, IdSource
-from sim.types import ActorKind, Controller
+from sim.types import ActorKind, Controller, Role
 
 SIZES = {ActorKind.PEDESTRIAN: (0.5, 0.5, 1.8), ActorKind.BICYCLE: (1.8, 0.7, 1.7),
          ActorKind.VEHICLE: (4.6, 1.9, 1.5)}
@@ -78,4 +78,5 @@ class Scripted:
         return ActorTable(id=self.id, kind=self.kind, controller=np.full(n, Controller.SCRIPT),
                           xy=self.xy, heading=self.heading, speed=self.speed,
                           length=self.size[:, 0], width=self.size[:, 1], height=self.size[:, 2],
-                          lane=np.full(n, -1), s=np.zeros(n), role=np.ones(n, np.int64))
+                          lane=np.full(n, -1), s=np.zeros(n),
+                          role=np.full(n, Role.SCENARIO, np.int64))

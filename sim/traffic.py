@@ -51,7 +51,7 @@ import numpy as np
 from sim.actors import ActorTable, IdSource
 from sim.map import Map
 from sim.map_builder import CAR_FOOTPRINT_M
-from sim.types import ActorKind, Controller, LaneKind, LightState
+from sim.types import BACKGROUND_ROLES, ActorKind, Controller, LaneKind, LightState, Role
 
 K = 3  # lanes of look-ahead path
 RED, YELLOW = int(LightState.RED), int(LightState.YELLOW)
@@ -287,7 +287,8 @@ class Traffic:
                          np.minimum(f * self.lt.speed_limit[lane], self.cfg.max_speed_mps))
         v = np.minimum(0.7 * np.minimum(v_des, self.lane_vmax[lane]), max_start_mps)
         ids = self.ids.take(m)
-        cols = dict(id=ids, kind=kind.astype(np.int64), role=np.where(truck, 3, 0),
+        cols = dict(id=ids, kind=kind.astype(np.int64),
+                    role=np.where(truck, Role.TRUCK, Role.BACKGROUND),
                     lane=lane, s=self.spawn_s[idx], d=np.zeros(m), v=v, acc=np.zeros(m),
                     v_des=v_des,
                     length=length, width=width, height=height,
@@ -304,7 +305,7 @@ class Traffic:
         return ids
 
     def place(self, path: list[int], s: float, v: float, v_des: float | None = None,
-              kind: ActorKind = ActorKind.VEHICLE, role: int = 0, length: float = 4.6,
+              kind: ActorKind = ActorKind.VEHICLE, role: int = Role.BACKGROUND, length: float = 4.6,
               width: float = 1.9, d: float = 0.0, granted: bool = False) -> int:
         """Add one actor on lane `path[0]` at centre arc length `s` (m), speed `v` (m/s), with
         the next lanes fixed to `path[1:]` (up to K lanes; the rest is filled at random).
@@ -377,7 +378,7 @@ class Traffic:
         far = np.sum((self.xy - center) ** 2, axis=1) > radius_m ** 2
         if outside is not None:
             far |= outside
-        far &= (self.role == 0) | (self.role == 3)
+        far &= np.isin(self.role, BACKGROUND_ROLES)
         if far.any():
             self._keep(~far)
         if len(self) < count:

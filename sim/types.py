@@ -17,6 +17,19 @@ class ActorKind(IntEnum):
     STATIC = 3
 
 
+class Role(IntEnum):
+    """What an actor is there for (`ActorTable.role`)."""
+
+    BACKGROUND = 0  # background traffic (cars; the ego's row too)
+    SCENARIO = 1  # placed by a scenario (never despawned by the traffic's `maintain`)
+    EMERGENCY = 2  # an emergency vehicle of a scenario (never despawned either)
+    TRUCK = 3  # background traffic, a truck
+
+
+BACKGROUND_ROLES: tuple[Role, ...] = (Role.BACKGROUND, Role.TRUCK)  # what CARLA's background
+# activity keeps around the ego
+
+
 class Controller(IntEnum):
     """Who moves an actor each step."""
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from sim.actors import ActorTable, IdSource
 from sim.map import Map
-from sim.types import ActorKind, Controller, LightState
+from sim.types import ActorKind, Controller, LightState, Role
 
 RAMP_M = 1.25  # distance from a node over which the lateral offset fades in, m
 LATERAL_M = 0.4  # largest own lateral offset from the path, m
@@ -518,7 +518,8 @@ class Walkers:
             controller=np.where(scripted, int(Controller.SCRIPT), int(Controller.WALKER)),
             xy=self.xy.copy(), heading=self.heading.copy(), speed=self.speed.copy(),
             length=np.full(w, 0.5), width=np.full(w, 0.5), height=np.full(w, 1.8),
-            lane=np.full(w, -1, np.int64), s=np.zeros(w), role=scripted.astype(np.int64))
+            lane=np.full(w, -1, np.int64), s=np.zeros(w),
+            role=np.where(scripted, Role.SCENARIO, Role.BACKGROUND))
 
 
 __all__ = ["CROSS", "SCRIPT", "WAIT", "WALK", "WalkerConfig", "WalkerMode", "Walkers"]

@@ -22,7 +22,7 @@ from sim.geometry import lateral
 from sim.map import Map, PropKind
 from sim.markings import band, crosswalk_stripes, lane_lines
 from sim.sensors.semantic import SemanticClass as S
-from sim.types import ActorKind, LaneKind
+from sim.types import ActorKind, LaneKind, Role
 
 # ---- colours (RGB) ------------------------------------------------------------------------
 GROUND_RGB = {
@@ -312,8 +312,8 @@ def vehicle_faces(xy: np.ndarray, yaw: np.ndarray, length: np.ndarray, width: np
     Adds to `batch` and returns [] when one is given, else builds the faces."""
     out = batch if batch is not None else FaceBatch()
     fwd = np.stack([np.cos(yaw), np.sin(yaw)], -1)
-    truck = (role == 3) | (length > 6.0)
-    emerg = (role == 2) & ~truck
+    truck = (role == Role.TRUCK) | (length > 6.0)
+    emerg = (role == Role.EMERGENCY) & ~truck
     body_rgb = np.where(emerg[:, None], 240.0, body_rgb)
     car = ~truck
     if car.any():
@@ -404,7 +404,7 @@ def actor_faces(actors: ActorTable, group0: int) -> tuple[list[FaceSet], Groups]
         out.box(xy[i], h[i], L[i], W[i], 0.0, np.maximum(H[i], 0.5), (150, 120, 60), S.STATIC,
                 g[i], 0)
     tall = np.where(kind == ActorKind.VEHICLE, np.maximum(H, np.where(
-        (role == 3) | (L > 6.0), 2.8, 0.0)) + 0.2, np.maximum(H, 1.8))
+        (role == Role.TRUCK) | (L > 6.0), 2.8, 0.0)) + 0.2, np.maximum(H, 1.8))
     sphere = np.concatenate([xy, tall[:, None] / 2,
                              np.sqrt((L / 2) ** 2 + (W / 2) ** 2 + (tall / 2) ** 2)[:, None]
                              + 0.3], 1)
