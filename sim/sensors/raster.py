@@ -579,7 +579,7 @@ def painter_keys(groups, cam_xy: np.ndarray, visible: list[np.ndarray]) -> np.nd
 
 def painted_faces(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], far_m: float,
                   min_area_px: float, detail_m: float) -> list[tuple[ProjectedFaces, np.ndarray]]:
-    """Per camera of `specs`, the faces it paints (see `render_camera` for far_m, min_area_px
+    """Per camera of `specs`, the faces it paints (see `RenderOptions` for far_m, min_area_px
     and detail_m; projected for all cameras in one `_project_faces` pass) and their painter's
     order (n,): far to near by group (`painter_keys`), then by rank inside a group."""
     return _painted(scene, _views(scene, specs, far_m), far_m, min_area_px, detail_m)
@@ -717,37 +717,48 @@ def _polygons(pr: ProjectedFaces, order: np.ndarray) -> list[np.ndarray]:
     return polys
 
 
+@dataclass(frozen=True)
+class RenderOptions:
+    """What the rasteriser draws (`render_camera` / `render_rig` keyword arguments).
+
+    depth / semantic: also give the depth / semantic image; far_m: faces wholly beyond this
+    optical depth (m) are dropped and the ground hazes into the horizon colour towards it;
+    antialias: anti-aliased face edges (slower); min_area_px: faces projecting smaller than
+    this (px^2) are skipped (lamps: a tenth of it); detail_m: detail faces (chassis, vehicle
+    lamps, tree tops) farther than this (m) are skipped (not at night)."""
+
+    depth: bool = True
+    semantic: bool = True
+    far_m: float = 120.0
+    antialias: bool = True
+    min_area_px: float = 1.5
+    detail_m: float = 35.0
+
+
 def render_camera(scene: Scene, spec: CameraSpec, look: Look | None = None, *,
-                  rng: np.random.Generator | None = None, depth: bool = True,
-                  semantic: bool = True, far_m: float = 120.0, antialias: bool = True,
-                  min_area_px: float = 1.5, detail_m: float = 35.0) -> CameraImage:
+                  rng: np.random.Generator | None = None, **options) -> CameraImage:
     """Render one camera. Returns a `CameraImage` (rgb always; depth / semantic if asked).
 
     look: the weather's `Look` (default: `DEFAULT_LOOK`, clear noon), applied in full: the light
     while drawing, then `apply_look` (tint, fog, rain streaks drawn from `rng`) once;
-    far_m: faces wholly beyond this optical depth are dropped and the ground hazes into the
-    horizon colour towards it; min_area_px: faces projecting smaller than this are skipped
-    (lamps: a tenth of it); detail_m: detail faces (chassis, vehicle lamps, tree tops) farther
-    than this are skipped (not at night); antialias: anti-aliased face edges (slower).
+    options: `RenderOptions` fields (depth, semantic, far_m, antialias, min_area_px, detail_m).
     """
-    return _render(scene, [spec], look or DEFAULT_LOOK, rng, depth=depth, semantic=semantic,
-                   far_m=far_m, antialias=antialias, min_area_px=min_area_px,
-                   detail_m=detail_m)[0]
+    return _render(scene, [spec], look or DEFAULT_LOOK, rng, RenderOptions(**options))[0]
 
 
 def _render(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], look: Look,
-            rng: np.random.Generator | None, *, depth: bool = True, semantic: bool = True,
-            far_m: float = 120.0, antialias: bool = True, min_area_px: float = 1.5,
-            detail_m: float = 35.0) -> list[CameraImage]:
+            rng: np.random.Generator | None, opts: RenderOptions) -> list[CameraImage]:
     """Render the cameras `specs` (see `render_camera`): the faces of all of them first
     (`painted_faces`, one geometry pass), then each camera's drawing (`_draw`), in order."""
+    far_m = opts.far_m
     views = _views(scene, specs, far_m)
-    painted = _painted(scene, views, far_m, min_area_px, math.inf if look.night else detail_m)
+    painted = _painted(scene, views, far_m, opts.min_area_px,
+                       math.inf if look.night else opts.detail_m)
     prs, orders = [p[0] for p in painted], [p[1] for p in painted]
     hidden, covered = _occlusion(prs, orders, [(s.width, s.height) for s in specs],
                                  [_spec_const(s, far_m).tile_box for s in specs])
-    return [_draw(scene, spec, v, look, pr, order[~hid[order]], cov, rng, depth, semantic,
-                  far_m, antialias)
+    return [_draw(scene, spec, v, look, pr, order[~hid[order]], cov, rng, opts.depth,
+                  opts.semantic, far_m, opts.antialias)
             for spec, v, pr, order, hid, cov in zip(specs, views, prs, orders, hidden, covered,
                                                     strict=True)]
 
@@ -758,7 +769,7 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
     """Draw one camera's image (its `view` of this frame) from its painted faces `pr` in
     painter's `order` (m,) (`painted_faces`, less the faces hidden by later ones): sky and
     ground except on the tiles `covered` (b c,) bool (`_occlusion`), the faces, the
-    weather's post pass (see `render_camera` for the arguments)."""
+    weather's post pass (see `render_camera` and `RenderOptions` for the arguments)."""
     W, H = spec.width, spec.height
     sc = _spec_const(spec, far_m)
     fog = has_fog(look)
@@ -833,13 +844,13 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
 
 def render_rig(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec],
                weather: Weather | None = None, rng: np.random.Generator | None = None,
-               **kw) -> dict[str, CameraImage]:
+               **options) -> dict[str, CameraImage]:
     """Render several cameras under one weather (default ClearNoon): {spec.id: CameraImage},
     the images `render_camera` gives, with the faces of all cameras projected in one pass.
-    Rain streaks are drawn from `rng` camera after camera (default: seed 0); `kw` are
-    `render_camera`'s keyword arguments (depth, semantic, far_m, antialias, min_area_px,
-    detail_m)."""
+    Rain streaks are drawn from `rng` camera after camera (default: seed 0); `options` are
+    `RenderOptions` fields (depth, semantic, far_m, antialias, min_area_px, detail_m)."""
     lk = DEFAULT_LOOK if weather is None else weather_look(weather)
     if rng is None and lk.rain_streaks_per_mpx > 0:
         rng = np.random.default_rng(0)
-    return {s.id: im for s, im in zip(specs, _render(scene, specs, lk, rng, **kw), strict=True)}
+    images = _render(scene, specs, lk, rng, RenderOptions(**options))
+    return {s.id: im for s, im in zip(specs, images, strict=True)}
