@@ -757,20 +757,20 @@ def _render(scene: Scene, specs: tuple[CameraSpec, ...] | list[CameraSpec], look
     prs, orders = [p[0] for p in painted], [p[1] for p in painted]
     hidden, covered = _occlusion(prs, orders, [(s.width, s.height) for s in specs],
                                  [_spec_const(s, far_m).tile_box for s in specs])
-    return [_draw(scene, spec, v, look, pr, order[~hid[order]], cov, rng, opts.depth,
-                  opts.semantic, far_m, opts.antialias)
+    return [_draw(scene, spec, v, look, pr, order[~hid[order]], cov, rng, opts)
             for spec, v, pr, order, hid, cov in zip(specs, views, prs, orders, hidden, covered,
                                                     strict=True)]
 
 
 def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: ProjectedFaces,
-          order: np.ndarray, covered: np.ndarray, rng: np.random.Generator | None, depth: bool,
-          semantic: bool, far_m: float, antialias: bool) -> CameraImage:
+          order: np.ndarray, covered: np.ndarray, rng: np.random.Generator | None,
+          opts: RenderOptions) -> CameraImage:
     """Draw one camera's image (its `view` of this frame) from its painted faces `pr` in
     painter's `order` (m,) (`painted_faces`, less the faces hidden by later ones): sky and
     ground except on the tiles `covered` (b c,) bool (`_occlusion`), the faces, the
     weather's post pass (see `render_camera` and `RenderOptions` for the arguments)."""
     W, H = spec.width, spec.height
+    depth, semantic, far_m = opts.depth, opts.semantic, opts.far_m
     sc = _spec_const(spec, far_m)
     fog = has_fog(look)
     sheen = look.road_specular > 0
@@ -824,7 +824,7 @@ def _draw(scene: Scene, spec: CameraSpec, view: _View, look: Look, pr: Projected
         cols = fs.rgb[face]
         if look.ambient != 1.0:
             cols = cols * np.where(fs.emissive[face], 1.0, look.ambient)[:, None]
-        line = cv2.LINE_AA if antialias else cv2.LINE_8
+        line = cv2.LINE_AA if opts.antialias else cv2.LINE_8
         fill = cv2.fillConvexPoly
         for q, col in zip(polys, cols.astype(np.int64).tolist(), strict=True):
             fill(rgb, q, col, line, SHIFT)
