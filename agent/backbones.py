@@ -3,18 +3,26 @@
 A backbone maps one view's video, float (N, T, 3, H, W) in [0, 1] (current frame last), to a
 feature map (N, C, H/32, W/32) with C = its `out_channels`; it normalises the pixels itself
 with the statistics it was (pre)trained with.
+
+A backbone with a frozen per-frame trunk (`FrozenTrunk`, e.g. `effnet_lite0`) also has
+`frame_features(frames) -> trunk features` and `from_features(features) -> map`: the trunk's
+output of a frame never changes, so training can compute it once per dataset frame
+(agent.features) and the closed-loop driver once per rendered frame.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from itertools import pairwise
 from pathlib import Path
 
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from agent.config import AgentConfig
+from agent.efficientnet import EfficientNetLite0, pretrained
 
 BACKBONES: dict[str, Callable[[AgentConfig], nn.Module]] = {}
 
@@ -123,3 +131,85 @@ class VideoSwinT(nn.Module):
 @register_backbone("video_swin_t")
 def _video_swin_t(cfg: AgentConfig) -> nn.Module:
     return VideoSwinT(cfg.pretrained_path)
+
+
+class FrozenTrunk(nn.Module):
+    """EfficientNet-Lite0's stem and first `blocks` blocks, frozen: no gradients, batch norm
+    always in eval mode (its ImageNet statistics). It runs as a copy with every batch norm
+    folded into its conv, in channels-last layout (about 2x faster on a CPU than the plain
+    network, within float32 rounding of it); the copy is not part of the state dict and is
+    rebuilt after a state dict is loaded."""
+
+    def __init__(self, net: EfficientNetLite0, blocks: int):
+        super().__init__()
+        self.net = net
+        self.blocks = blocks
+        self._fast: list[EfficientNetLite0] = []  # a list: not a registered submodule
+        for p in self.parameters():
+            p.requires_grad_(False)
+        self.register_load_state_dict_post_hook(lambda module, _: module._fast.clear())
+
+    def train(self, mode: bool = True) -> FrozenTrunk:
+        return super().train(False)
+
+    def _fused(self) -> EfficientNetLite0:
+        if not self._fast:
+            net = copy.deepcopy(self.net).eval()
+            pairs = [(net, "_conv_stem", "_bn0")] + [
+                (b, conv, bn) for b in net._blocks for conv, bn in (
+                    ("_expand_conv", "_bn0"), ("_depthwise_conv", "_bn1"),
+                    ("_project_conv", "_bn2")) if hasattr(b, conv)]
+            for m, conv, bn in pairs:
+                setattr(m, conv, fuse_conv_bn_eval(getattr(m, conv), getattr(m, bn)))
+                setattr(m, bn, nn.Identity())
+            self._fast.append(net.to(memory_format=torch.channels_last))
+        return self._fast[0]
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        """frames float (N, 3, H, W) in [0, 1] -> (N, C_k, H/32, W/32) (C_k: the channels of
+        the last frozen block), contiguous."""
+        with torch.no_grad():
+            x = frames.contiguous(memory_format=torch.channels_last)
+            return self._fused().features(x, slice(0, self.blocks)).contiguous()
+
+
+class PretrainedVideoNet(nn.Module):
+    """A per-frame ImageNet EfficientNet-Lite0 trunk (frozen but for its last
+    `trainable_blocks` blocks, which are fine-tuned) and a temporal fusion: the T frames'
+    320-channel maps concatenated and mixed by a 1x1 conv (+ BN + ReLU) to `out_channels`.
+    Its classifier (`_conv_head`, `_fc`) is not used."""
+
+    def __init__(self, cfg: AgentConfig):
+        super().__init__()
+        if not 0 <= cfg.trainable_blocks <= 16:
+            raise ValueError(f"trainable_blocks must be in 0..16, got {cfg.trainable_blocks}")
+        net = pretrained(cfg.pretrained_path) if cfg.pretrained else EfficientNetLite0()
+        k = 16 - cfg.trainable_blocks
+        self.tail = nn.Sequential(*net._blocks[k:])
+        net._conv_head = net._bn1 = net._fc = None  # not used: not in the state dict
+        net._blocks = net._blocks[:k]
+        self.trunk = FrozenTrunk(net, k)
+        self.trunk_channels = 320 if k == 16 else net._blocks[-1]._bn2.num_features
+        self.out_channels = cfg.backbone_widths[0] if cfg.backbone_widths else 256
+        self.fuse = _conv(cfg.n_frames * 320, self.out_channels, k=1)
+
+    def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
+        """frames float (N, 3, H, W) in [0, 1] -> trunk features (N, C_k, H/32, W/32)."""
+        return self.trunk(frames)
+
+    def from_features(self, features: torch.Tensor) -> torch.Tensor:
+        """Trunk features (N, T, C_k, h, w) (any float dtype) -> (N, out_channels, h, w)."""
+        n, t = features.shape[:2]
+        x = self.tail(features.flatten(0, 1).float())
+        return self.fuse(x.reshape(n, t * x.shape[1], *x.shape[2:]))
+
+    def forward(self, video: torch.Tensor) -> torch.Tensor:
+        """video (N, T, 3, H, W) in [0, 1] -> features (N, out_channels, H/32, W/32)."""
+        n, t = video.shape[:2]
+        f = self.frame_features(video.flatten(0, 1))
+        return self.from_features(f.view(n, t, *f.shape[1:]))
+
+
+@register_backbone("effnet_lite0")
+def _effnet_lite0(cfg: AgentConfig) -> nn.Module:
+    return PretrainedVideoNet(cfg)

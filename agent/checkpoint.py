@@ -46,10 +46,12 @@ def run_and_weights(path: str | Path) -> tuple[Path, Path]:
 
 def load_model(path: str | Path, map_location: str | torch.device = "cpu") -> DriveCoTAgent:
     """The model of a run folder or weights file (`run_and_weights`), in eval mode. Its
-    backbone is built without pretrained weights (the state_dict holds them all)."""
+    backbone is built without pretrained weights (the state_dict holds them all, a frozen
+    trunk's included)."""
     run, weights = run_and_weights(path)
     cfg = AgentConfig.from_file(run / CONFIG_FILE)
-    model = DriveCoTAgent(AgentConfig.from_dict(cfg.to_dict() | {"pretrained_path": None}))
+    model = DriveCoTAgent(AgentConfig.from_dict(cfg.to_dict() | {"pretrained": False,
+                                                                "pretrained_path": None}))
     model.load_state_dict(torch.load(weights, map_location=map_location, weights_only=True))
     return model.eval()
 

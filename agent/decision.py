@@ -30,6 +30,7 @@ from sim.types import LightState, RoadOption
 
 DECISION_INPUTS = ("ego_speed_kmh", "command", "target_point", "speed_limit_kmh")
 CLASS_NAMES = frozenset(h.name for h in COT_CLASS_HEADS)
+BINARY_NAMES = tuple(h.name for h in COT_CLASS_HEADS if h.classes == 2)
 
 
 def make_cot(v: Mapping[str, Any]) -> CoT:
@@ -59,27 +60,52 @@ def _ttc_s(distance_m: float, rel_speed_kmh: float) -> float:
     return distance_m / (-rel_speed_kmh / 3.6) if rel_speed_kmh < 0 else math.inf
 
 
-def predict_class(logits: torch.Tensor, focal_alpha: float | None = None) -> torch.Tensor:
-    """Class indices (B,) of a head's logits (B, K). With `focal_alpha` (the training's), a
-    binary head's prior shift from the alpha-weighted loss is undone first: training with
-    weight a_c on class c inflates its odds by a_c (the minimiser of a class-weighted loss is
-    p_c a_c / sum_k p_k a_k), so argmax(logits - log a_c) picks the most probable class; the
-    focal term bends this further, so it is an option (agent.losses weighs binary heads only,
-    so multi-class heads are never corrected)."""
-    if focal_alpha is None or logits.shape[1] != 2:
+def prior_thresholds(focal_alpha: float) -> dict[str, float]:
+    """Thresholds that undo a binary head's prior shift from the alpha-weighted focal loss:
+    training with weight a_c on class c inflates its odds by a_c (the minimiser of a
+    class-weighted loss is p_c a_c / sum_k p_k a_k), so logit_1 - logit_0 > ln(a / (1 - a))
+    picks the more probable class; the focal term bends this further, so it is an option
+    (agent.losses weighs binary heads only, so multi-class heads are never corrected)."""
+    return dict.fromkeys(BINARY_NAMES, math.log(focal_alpha / (1.0 - focal_alpha)))
+
+
+def predict_class(logits: torch.Tensor, threshold: float | None = None) -> torch.Tensor:
+    """Class indices (B,) of a head's logits (B, K): the argmax; for a binary head with a
+    `threshold`, 1 where logit_1 - logit_0 > threshold (0 is the argmax)."""
+    if threshold is None or logits.shape[1] != 2:
         return logits.argmax(dim=1)
-    a = torch.tensor([1.0 - focal_alpha, focal_alpha], device=logits.device)
-    return (logits.float() - a.log()).argmax(dim=1)
+    return ((logits[:, 1] - logits[:, 0]).float() > threshold).long()
+
+
+def predicted_classes(out: Mapping[str, torch.Tensor],
+                      thresholds: Mapping[str, float] | None = None) -> dict[str, torch.Tensor]:
+    """Every class head's predicted class (B,) with the decision rules the CoT needs:
+    - a collision hazard needs both collision heads: the hazard fires (its threshold) and the
+      actor head names an actor (argmax over the classes but none). Neither head alone brakes,
+      so a hazard "with no actor" cannot happen and calibration sees the rule it is used with;
+    - an ahead vehicle exists where its head says so or the ahead decision is not the speed
+      limit (the decision is what `decide` uses; a missed existence must not hide a brake)."""
+    thr = thresholds or {}
+    cls = {k: predict_class(t, thr.get(k)) for k, t in out.items() if k in CLASS_NAMES}
+    if "collision_hazard" in cls:
+        actor = out["collision_actor"][:, 1:].argmax(dim=1) + 1
+        hazard = cls["collision_hazard"].bool() & (cls["collision_actor"] != 0)
+        cls["collision_hazard"] = hazard.long()
+        cls["collision_actor"] = torch.where(hazard, actor, 0)
+    if "ahead_exists" in cls:
+        ahead = cls["ahead_decision"] != int(AheadDecision.SPEED_LIMIT)
+        cls["ahead_exists"] = (cls["ahead_exists"].bool() | ahead).long()
+    return cls
 
 
 def predicted_cots(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.Tensor],
-                   focal_alpha: float | None = None) -> list[CoT]:
+                   thresholds: Mapping[str, float] | None = None) -> list[CoT]:
     """One CoT per sample of a CoT-mode model's outputs (B = batch): classes by
-    `predict_class`, regressions as predicted (ahead speed = ego speed + relative speed);
+    `predicted_classes`, regressions as predicted (ahead speed = ego speed + relative speed);
     `inputs` holds DECISION_INPUTS as (B,) / (B, 2) tensors."""
     b = out["waypoints"].shape[0]
-    values = {k: predict_class(t, focal_alpha) if k in CLASS_NAMES else t.float()
-              for k, t in out.items()}
+    values = {k: t.float() for k, t in out.items() if k not in CLASS_NAMES}
+    values |= predicted_classes(out, thresholds)
     values |= {k: inputs[k] for k in DECISION_INPUTS}
     rows = [{k: v[i].detach().cpu().numpy() for k, v in values.items()} for i in range(b)]
     for r in rows:
@@ -89,12 +115,13 @@ def predicted_cots(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.T
 
 
 def final_decisions(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.Tensor],
-                    focal_alpha: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    thresholds: Mapping[str, float] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """(final decision (B,) int64 FinalDecision, target speed (B,) km/h). The direct-decision
     variant's outputs give the argmax of its decision head and no target speed (NaN)."""
     if "final_decision" in out:
-        final = predict_class(out["final_decision"], focal_alpha).cpu().numpy()
+        final = out["final_decision"].argmax(dim=1).cpu().numpy()
         return final, np.full(final.shape, np.nan)
-    cots = predicted_cots(out, inputs, focal_alpha)
+    cots = predicted_cots(out, inputs, thresholds)
     return (np.array([int(c.final_decision) for c in cots], np.int64),
             np.array([c.target_speed_kmh for c in cots]))

@@ -21,24 +21,24 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from agent.checkpoint import load_model
+from agent.calibration import load_thresholds
+from agent.checkpoint import load_model, run_and_weights
 from agent.data import DATASET_INFO
-from agent.decision import final_decisions, predicted_cots
+from agent.decision import final_decisions, predicted_cots, prior_thresholds
 from dataset.reader import decode_jpeg, reduced_flag
 from dataset.record import encode_jpeg
 from dataset.schema import VIEWS
 from expert.config import ExpertConfig
-from expert.cot import CoT, FinalDecision
+from expert.cot import CoT, FinalDecision, decide
 from expert.forecast import pid_control
 from expert.pid import PID
 from expert.route_view import RouteView, next_junction, target_point, to_ego
-from sim.ego import EgoConfig
 from sim.map import Map
 from sim.route import Route
 from sim.sensors.camera import CameraSpec, rig
@@ -50,12 +50,33 @@ FRAME_GAP_TICKS = 10  # 2 Hz frames at 20 Hz
 @dataclass(frozen=True)
 class DriverConfig:
     """every_ticks: ticks between inferences (must divide FRAME_GAP_TICKS); threads: torch
-    threads for inference; seed: the rain-streak stream of the rendered cameras."""
+    threads for inference; seed: the rain-streak stream of the rendered cameras.
+
+    Thresholds of the binary heads: `calibration` applies the run's calibration.json (fitted
+    on validation data; agent.calibration) where it has one; `prior_correction` instead undoes
+    the focal alpha (agent.decision.prior_thresholds).
+
+    Stop signs: once the ego has stood still (below `full_stop_mps`) while a stop-sign hazard
+    is predicted, the sign counts as cleared, as the expert clears it, and stop-sign hazards
+    are ignored for the next `stop_clear_m` of travel (a clip cannot show that it stopped).
+
+    The creep safety net (`creep`, as TransFuser++'s): after `creep_after_s` at rest with no
+    hazard the driver trusts (a red light it predicts; a stop sign not yet cleared), it drives
+    at `creep_kmh` for `creep_s`, unless its predicted ahead vehicle is within `creep_clear_m`.
+    """
 
     every_ticks: int = 5
     threads: int = 1
     seed: int = 0
-    prior_correction: bool = False  # agent.decision.predict_class: undo the focal alpha
+    calibration: bool = True
+    prior_correction: bool = False
+    full_stop_mps: float = 0.1
+    stop_clear_m: float = 25.0
+    creep: bool = True
+    creep_after_s: float = 15.0
+    creep_s: float = 2.0
+    creep_kmh: float = 6.0
+    creep_clear_m: float = 5.0
 
     def __post_init__(self) -> None:
         if self.every_ticks < 1 or FRAME_GAP_TICKS % self.every_ticks:
@@ -95,13 +116,14 @@ class CheckpointDriver:
     name = "agent"
 
     def __init__(self, run: str | Path, config: DriverConfig | None = None):
-        self.run = Path(run)
-        if self.run.is_file():  # RUN/best.pt or RUN/model.pt: the run is its folder
-            self.run = self.run.parent
+        self.run, weights = run_and_weights(run)  # RUN/best.pt loads best.pt, RUN model.pt
         self.config = config or DriverConfig()
-        self.model = load_model(self.run).eval()
+        self.model = load_model(weights).eval()
         self.mcfg = self.model.cfg
         cams, self.quality = dataset_cameras(self.run)
+        if self.mcfg.views:
+            by_id = {c.id: c for c in cams}
+            cams = tuple(by_id[v] for v in self.mcfg.views)
         if len(cams) != self.mcfg.n_views:
             raise ValueError(f"{self.run}: the model takes {self.mcfg.n_views} views, the "
                              f"dataset has {len(cams)} cameras")
@@ -110,9 +132,10 @@ class CheckpointDriver:
         self.size = (w, h)
         self.flag = reduced_flag((cams[0].width, cams[0].height), self.size)
         self.expert_cfg = ExpertConfig()
-        self.steer_scale = self.expert_cfg.carla_max_steer_rad / EgoConfig().max_steer_rad
         self.last_cot: CoT | None = None
-        self.alpha = self.mcfg.focal_alpha if self.config.prior_correction else None
+        self.thresholds = (prior_thresholds(self.mcfg.focal_alpha) if self.config.prior_correction
+                           else load_thresholds(self.run) if self.config.calibration else None)
+        self.frozen = hasattr(self.model.backbone, "frame_features")
         torch.set_num_threads(self.config.threads)
 
     @classmethod
@@ -135,11 +158,14 @@ class CheckpointDriver:
         self.in_junction = world_map.lanes.junction[route.lanes] >= 0
         self.lon, self.lat = PID(self.expert_cfg.lon), PID(self.expert_cfg.lat)
         self.rng = np.random.default_rng(self.config.seed)
-        self.frames: dict[int, np.ndarray] = {}  # tick -> (V, 3, H, W) uint8
+        self.frames: dict[int, torch.Tensor] = {}  # tick -> (V, 3, H, W) uint8 or features
         self.tick = 0
         self.plan_world: np.ndarray | None = None  # predicted waypoints (10, 2), world frame
         self.target_kmh = 0.0
         self.last_cot = None
+        self.stop_cleared_at: np.ndarray | None = None  # ego xy where it stopped for a sign
+        self.rest_ticks = 0  # consecutive ticks at rest
+        self.creep_ticks = 0  # ticks of creeping left
 
     def _observe(self, world) -> np.ndarray:
         obs = self.suite.observe(world, self.rng)
@@ -151,15 +177,17 @@ class CheckpointDriver:
 
     def _infer(self, world, kmh: float, limit_kmh: float) -> None:
         e = world.ego
-        self.frames[self.tick] = self._observe(world)
+        frame = torch.from_numpy(self._observe(world))
+        with torch.inference_mode():  # a frozen trunk runs once per frame, not per clip
+            self.frames[self.tick] = self.model.frame_features(frame) if self.frozen else frame
         first = min(self.frames)
         ticks = [max(self.tick - k * FRAME_GAP_TICKS, first)
                  for k in range(self.mcfg.n_frames - 1, -1, -1)]
         self.frames = {t: f for t, f in self.frames.items()
                        if t > self.tick - (self.mcfg.n_frames - 1) * FRAME_GAP_TICKS - 1}
-        clip = np.stack([self.frames[t] for t in ticks], axis=1)  # (V, T, 3, H, W)
+        clip = torch.stack([self.frames[t] for t in ticks], dim=1)  # (V, T, 3, H, W) or feats
         junction = world.ego_lane >= 0 and self.map.lanes.junction[world.ego_lane] >= 0
-        half = EgoConfig().length_m / 2
+        half = world.config.ego.length_m / 2
         _, command = next_junction(self.view, self.in_junction,
                                    self.expert_cfg.command_lookahead_m, half, bool(junction))
         tp = target_point(self.view, e.xy, e.heading, self.expert_cfg.target_point_m)
@@ -168,14 +196,14 @@ class CheckpointDriver:
                   "target_point": torch.tensor(tp[None], dtype=torch.float32),
                   "speed_limit_kmh": torch.tensor([limit_kmh], dtype=torch.float32)}
         with torch.inference_mode():
-            out = self.model(torch.from_numpy(clip[None]), inputs["ego_speed_kmh"],
-                             inputs["command"], inputs["target_point"])
+            out = self.model(clip[None], inputs["ego_speed_kmh"], inputs["command"],
+                             inputs["target_point"])
         if self.mcfg.direct_decision:
-            final, _ = final_decisions(out, inputs, self.alpha)
+            final, _ = final_decisions(out, inputs)
             self.target_kmh = direct_target_kmh(FinalDecision(int(final[0])), limit_kmh, kmh,
                                                 self.expert_cfg)
         else:
-            cot = predicted_cots(out, inputs, self.alpha)[0]
+            cot = self._stop_sign_state(predicted_cots(out, inputs, self.thresholds)[0], e)
             self.last_cot = cot
             self.target_kmh = cot.target_speed_kmh
         wp = out["waypoints"][0].double().numpy()  # (10, 2) ego frame
@@ -183,8 +211,41 @@ class CheckpointDriver:
         self.plan_world = e.xy + np.stack([wp[:, 0] * c - wp[:, 1] * s,
                                            wp[:, 0] * s + wp[:, 1] * c], axis=1)
 
+    def _stop_sign_state(self, cot: CoT, e) -> CoT:
+        """The CoT with the stop-sign hazard dropped while the sign counts as cleared
+        (DriverConfig); re-decided when that changes it."""
+        c = self.config
+        if self.stop_cleared_at is not None and (
+                np.hypot(*(e.xy - self.stop_cleared_at)) > c.stop_clear_m):
+            self.stop_cleared_at = None
+        if cot.stop_sign_hazard and self.stop_cleared_at is None and e.speed < c.full_stop_mps:
+            self.stop_cleared_at = np.array(e.xy, np.float64)
+        if cot.stop_sign_hazard and self.stop_cleared_at is not None:
+            cot = replace(cot, stop_sign_hazard=False)
+            final, target = decide(cot, self.expert_cfg)
+            cot = replace(cot, final_decision=final, target_speed_kmh=target)
+        return cot
+
+    def _creep_kmh(self, target_kmh: float, speed_mps: float) -> float:
+        """The target speed with the creep safety net applied (DriverConfig)."""
+        c, cot = self.config, self.last_cot
+        if not c.creep or cot is None:
+            return target_kmh
+        self.rest_ticks = self.rest_ticks + 1 if speed_mps < c.full_stop_mps else 0
+        trusted = cot.light_hazard or cot.stop_sign_hazard
+        blocked = cot.ahead_exists and cot.ahead_distance_m < c.creep_clear_m
+        if trusted or blocked:
+            self.creep_ticks = 0
+        elif self.rest_ticks * self.dt >= c.creep_after_s:
+            self.creep_ticks = round(c.creep_s / self.dt)
+        if self.creep_ticks > 0 and target_kmh < c.creep_kmh:
+            self.creep_ticks -= 1
+            return c.creep_kmh
+        return target_kmh
+
     def step(self, world) -> tuple[float, float, float]:
         e = world.ego
+        self.dt = world.dt
         self.view.update(e.xy)
         kmh = e.speed * 3.6
         lane = world.ego_lane if world.ego_lane >= 0 else int(self.view.route.lanes[self.view.i])
@@ -195,8 +256,9 @@ class CheckpointDriver:
         ahead = to_ego(self.plan_world, e.xy, e.heading)
         k = int(np.argmax(ahead[:, 0] > 1.0)) if np.any(ahead[:, 0] > 1.0) else len(ahead) - 1
         wx, wy = ahead[k]
-        return pid_control(self.lon, self.lat, self.target_kmh, kmh, math.atan2(wy, wx),
-                           self.steer_scale)
+        steer_scale = self.expert_cfg.carla_max_steer_rad / world.config.ego.max_steer_rad
+        return pid_control(self.lon, self.lat, self._creep_kmh(self.target_kmh, e.speed), kmh,
+                           math.atan2(wy, wx), steer_scale)
 
 
 __all__ = ["CheckpointDriver", "DriverConfig",

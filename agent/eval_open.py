@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> None:
     for ckpt in [args.ckpt, *args.compare]:
         model = load_model(ckpt, device).to(device)
         batches = clip_loader(open_split(args.data, args.split, model.cfg.n_frames,
-                                         model.cfg.image_hw),
+                                         model.cfg.image_hw, cameras=model.cfg.views),
                               batch_size=args.batch_size, num_workers=args.workers)
         run, _ = run_and_weights(ckpt)
         name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"

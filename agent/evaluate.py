@@ -17,6 +17,12 @@ S + k, each a route of its own, "<route id>_rep<k>" (its folder and its results'
 the global scores are means over all of them (a route's DS moves by 10-20 points between world
 seeds, so one seed is a noisy measure of a driver).
 
+The expert in shadow (expert.shadow, off with --no-shadow): a driver that exposes a CoT
+(`last_cot`, e.g. ckpt:) drives while the expert steps beside it on the same world; every
+tick its CoT is compared with the expert's, per binary head, at rest and moving. Each route
+writes routes/<id>/cot_on_policy.json and summary.json gets "cot_on_policy" (head -> rest /
+moving / all -> tp, fp, fn, tn, precision, recall), summary.md its table.
+
 Drivers (`make_eval_driver`): a name of scenarios.runner.DRIVERS (expert: privileged, the
 rule-based expert; idm: pure pursuit + IDM, ignores lights, signs and pedestrians; follower),
 "file:AGENT.py" a leaderboard-style agent file (scenarios.agent_api; --agent-config is passed
@@ -27,16 +33,16 @@ to its setup), "module:Class" a Driver class or a leaderboard-style agent class,
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from dataset.backends import BACKENDS, run_all
-from scenarios.agent_driver import AgentDriver, is_agent_class
+from expert.shadow import HeadAgreement, ShadowExpert, merge
+from scenarios.agent_driver import AgentDriver
 from scenarios.criteria import CriteriaConfig
+from scenarios.driver_spec import DriverSpecError, make_eval_driver
 from scenarios.evaluation import (
     RouteOutcome,
     ScenarioActivity,
@@ -46,57 +52,12 @@ from scenarios.evaluation import (
 )
 from scenarios.route_file import RouteSpec, read_routes
 from scenarios.route_sets import SPLITS, builtin_routes
-from scenarios.runner import DRIVERS, Driver, make_driver, run_spec
+from scenarios.runner import DRIVERS, run_spec
 
 SUMMARY_NAME = "summary.json"
+ON_POLICY_NAME = "cot_on_policy.json"
 TABLE_NAME = "summary.md"
 VIDEO_NAME = "run.mp4"
-CHECKPOINT_DRIVER = "agent.driver:CheckpointDriver"
-
-
-class DriverSpecError(ValueError):
-    """An --agent value that names no usable driver."""
-
-
-def _file_agent(path: str, agent_config: str) -> Driver:
-    return AgentDriver.from_file(path, agent_config)
-
-
-def _checkpoint(path: str, agent_config: str) -> Driver:
-    mod_name, cls_name = CHECKPOINT_DRIVER.split(":")
-    try:
-        mod = importlib.import_module(mod_name)
-    except ModuleNotFoundError as e:
-        if e.name not in ("agent.driver", mod_name):
-            raise
-        raise DriverSpecError(f"--agent ckpt:{path} needs {CHECKPOINT_DRIVER} (the trained-model "
-                              "driver), which this checkout does not have yet") from None
-    return getattr(mod, cls_name).from_config_file(path, agent_config)
-
-
-PREFIXED: dict[str, Callable[[str, str], Driver]] = {"file": _file_agent, "ckpt": _checkpoint}
-"""--agent PREFIX:VALUE -> a function of (VALUE, agent config path) building the driver."""
-
-
-def make_eval_driver(agent: str, agent_config: str = "") -> Driver:
-    """The driver an --agent value names (module docstring)."""
-    prefix, _, value = agent.partition(":")
-    if prefix in PREFIXED:
-        if not value:
-            raise DriverSpecError(f"--agent {agent!r}: {prefix}: needs a path")
-        return PREFIXED[prefix](value, agent_config)
-    target = DRIVERS.get(agent, agent)
-    if ":" not in target:
-        raise DriverSpecError(f"--agent {agent!r}: one of {sorted(DRIVERS)}, "
-                              f"{', '.join(p + ':PATH' for p in PREFIXED)} or 'module:Class'")
-    mod, attr = target.split(":", 1)
-    try:
-        cls = getattr(importlib.import_module(mod), attr)
-    except (ImportError, AttributeError) as e:
-        raise DriverSpecError(f"--agent {agent!r}: {e}") from None
-    if is_agent_class(cls):
-        return AgentDriver(cls, agent_config, agent)
-    return make_driver(target)
 
 
 @dataclass(frozen=True)
@@ -115,6 +76,7 @@ class EvalJob:
     video: bool = False
     video_every: int = 2
     repetition: int | None = None  # k of "<route id>_rep<k>"; None: the only run
+    shadow: bool = True  # the expert in shadow of a CoT driver: per-head on-policy agreement
 
     @property
     def route_id(self) -> str:
@@ -128,6 +90,10 @@ def run_eval_job(job: EvalJob) -> RouteOutcome:
     rel = Path("routes") / job.route_id
     out = Path(job.out) / rel
     driver = make_eval_driver(job.agent, job.agent_config)
+    agreement = None
+    if job.shadow and hasattr(driver, "last_cot") and job.agent != "expert":
+        agreement = HeadAgreement()
+        driver = ShadowExpert(driver, label="driver", agreement=agreement)
     activity = ScenarioActivity()
     try:
         res = run_spec(job.spec, driver, job.seed, out, vehicles=job.vehicles,
@@ -142,7 +108,11 @@ def run_eval_job(job: EvalJob) -> RouteOutcome:
         from scenarios.replay import render_video  # lazy: cv2 video writing only with --video
 
         render_video(res.log_path, out / VIDEO_NAME, "front", every=job.video_every)
-    return RouteOutcome.of(res.results, activity, str(rel / res.results_path.name))
+    outcome = RouteOutcome.of(res.results, activity, str(rel / res.results_path.name))
+    if agreement is not None:
+        (out / ON_POLICY_NAME).write_text(json.dumps(agreement.to_dict(), indent=1))
+        outcome = replace(outcome, cot_on_policy=agreement.to_dict())
+    return outcome
 
 
 def load_routes(source: str) -> list[RouteSpec]:
@@ -186,8 +156,12 @@ def evaluate(specs: list[RouteSpec], agent: str, out: Path, routes_source: str,
               f"{outcome.results['termination']} ({len(done) + len(failed)}/{len(jobs)})",
               file=stream)
     order = [j.route_id for j in jobs]
-    summary = eval_summary([done[i] for i in order if i in done], agent, routes_source, seed,
+    outcomes = [done[i] for i in order if i in done]
+    summary = eval_summary(outcomes, agent, routes_source, seed,
                            sorted(failed, key=lambda f: order.index(f[0])), repetitions)
+    on_policy = [o.cot_on_policy for o in outcomes if o.cot_on_policy is not None]
+    if on_policy:
+        summary["cot_on_policy"] = merge(on_policy)
     validate_eval_summary(summary)
     (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=1))
     (out / TABLE_NAME).write_text(summary_markdown(summary))
@@ -218,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-s", type=float, default=None, help="cap on simulated s per route")
     ap.add_argument("--video", action="store_true", help="write routes/<id>/run.mp4")
     ap.add_argument("--video-every", type=int, default=2, help="video: every N-th tick")
+    ap.add_argument("--no-shadow", action="store_true",
+                    help="no expert in shadow (it steps beside a driver with a CoT and gives "
+                         "summary.json's cot_on_policy: each head's precision / recall)")
     a = ap.parse_args(argv)
     try:
         specs = load_routes(a.routes)
@@ -241,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                        a.agent_config, seed=a.seed, repetitions=a.repetitions,
                        vehicles=a.vehicles,
                        pedestrians=a.pedestrians, blocked_s=a.blocked_s, max_s=a.max_s,
-                       video=a.video, video_every=a.video_every)
+                       video=a.video, video_every=a.video_every, shadow=not a.no_shadow)
     g = summary["global"]
     print(json.dumps({"out": str(a.out), "summary": str(a.out / SUMMARY_NAME),
                       "n_routes": g["n_routes"], "DS": g["DS"], "RC": g["RC"], "IS": g["IS"],

@@ -94,23 +94,38 @@ class DriveCoTAgent(nn.Module):
         self.head_group = {h.name: h.group for h in (*class_heads(cfg), *regression_heads(cfg))}
         self.gru = WaypointGRU(d, cfg.gru_hidden, cfg.n_waypoints)
 
-    def tokens(self, images: torch.Tensor) -> torch.Tensor:
-        """images uint8 (B, V, T, 3, H, W) -> tokens (B, V*ph*pw, d) with positions and view
-        embeddings added. Images not at the config's resolution are resized (bilinear)."""
-        b, v, t = images.shape[:3]
-        x = images.flatten(0, 1).float().mul_(1.0 / 255.0)  # (B*V, T, 3, H, W)
+    def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
+        """A frozen-trunk backbone's features of single frames: uint8 (N, 3, H, W) ->
+        (N, C_k, h, w), resized to the config's resolution first (agent.backbones)."""
+        x = frames.float().mul_(1.0 / 255.0)
         if tuple(x.shape[-2:]) != self.cfg.image_hw:
-            x = F.interpolate(x.flatten(0, 1), size=self.cfg.image_hw, mode="bilinear",
-                              antialias=True, align_corners=False).view(b * v, t, 3,
-                                                                        *self.cfg.image_hw)
-        z = self.pool(self.proj(self.backbone(x)))  # (B*V, d, ph, pw)
+            x = F.interpolate(x, size=self.cfg.image_hw, mode="bilinear", antialias=True,
+                              align_corners=False)
+        return self.backbone.frame_features(x)
+
+    def tokens(self, images: torch.Tensor) -> torch.Tensor:
+        """images uint8 (B, V, T, 3, H, W), or a frozen-trunk backbone's features of them
+        float (B, V, T, C_k, h, w) (`frame_features`) -> tokens (B, V*ph*pw, d) with positions
+        and view embeddings added. Images not at the config's resolution are resized
+        (bilinear)."""
+        b, v, t = images.shape[:3]
+        if images.is_floating_point():
+            z = self.pool(self.proj(self.backbone.from_features(images.flatten(0, 1))))
+        else:
+            x = images.flatten(0, 1).float().mul_(1.0 / 255.0)  # (B*V, T, 3, H, W)
+            if tuple(x.shape[-2:]) != self.cfg.image_hw:
+                x = F.interpolate(x.flatten(0, 1), size=self.cfg.image_hw, mode="bilinear",
+                                  antialias=True, align_corners=False).view(
+                                      b * v, t, 3, *self.cfg.image_hw)
+            z = self.pool(self.proj(self.backbone(x)))  # (B*V, d, ph, pw)
         z = z.flatten(2).transpose(1, 2).reshape(b, v, -1, self.cfg.d_model)
         return (z + self.pos + self.view_embed).flatten(1, 2)
 
     def forward(self, images: torch.Tensor, ego_speed_kmh: torch.Tensor, command: torch.Tensor,
                 target_point: torch.Tensor) -> dict[str, torch.Tensor]:
-        """images uint8 (B, V, T, 3, H, W); ego_speed_kmh (B,); command (B,) RoadOption ints;
-        target_point (B, 2) ego frame m. Returns the outputs listed in the class docstring."""
+        """images uint8 (B, V, T, 3, H, W) or trunk features (`tokens`); ego_speed_kmh (B,);
+        command (B,) RoadOption ints; target_point (B, 2) ego frame m. Returns the outputs
+        listed in the class docstring."""
         memory = self.encoder(self.tokens(images))
         q = self.decoder(self.queries.expand(memory.shape[0], -1, -1), memory)
         group = dict(zip(self.groups, q.split(list(self.groups.values()), dim=1), strict=True))
@@ -126,8 +141,10 @@ MODEL_INPUTS = ("images", "ego_speed_kmh", "command", "target_point")
 
 
 def model_inputs(batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
-    """The positional arguments of `DriveCoTAgent.forward` from a batch of the dataset."""
-    return tuple(batch[k] for k in MODEL_INPUTS)
+    """The positional arguments of `DriveCoTAgent.forward` from a batch of the dataset (its
+    "features" in place of "images" when it holds them: agent.features)."""
+    first = batch["features"] if "features" in batch else batch["images"]
+    return (first, *(batch[k] for k in MODEL_INPUTS[1:]))
 
 
 def count_parameters(model: nn.Module) -> int:

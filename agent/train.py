@@ -4,7 +4,8 @@ AdamW with a cosine schedule over all steps; bf16 autocast on CUDA; DistributedD
 when started by torchrun (WORLD_SIZE > 1 in the environment). The run folder holds the model
 (`model.pt` + `config.json`, see agent.checkpoint) after every epoch, `best.pt` from the epoch
 with the best validation macro-F1 of the final decisions (the lowest training loss without
-validation), the training state to
+validation), `calibration.json` (agent.calibration: the binary heads' thresholds, fitted on
+the validation split for `best.pt`), the training state to
 resume from (an existing run folder is resumed), and `metrics.jsonl`: one JSON object per
 logged step ({"epoch", "step", "lr", "samples_per_s", loss terms}) and per epoch
 ({"epoch", "train_loss", "val": Table 2 of agent.metrics when a validation set is given}).
@@ -28,6 +29,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import Dataset, DistributedSampler
 
 from agent.augment import StaticVideoAugment
+from agent.calibration import calibrate, save_calibration
 from agent.checkpoint import (
     BEST_FILE,
     load_model,
@@ -36,8 +38,9 @@ from agent.checkpoint import (
     save_train_state,
 )
 from agent.config import AgentConfig, get_config
-from agent.data import clip_loader, open_split, write_dataset_info
+from agent.data import clip_loader, join_clips, open_clips, write_dataset_info
 from agent.eval_open import evaluate, macro_f1
+from agent.features import FeatureClips
 from agent.losses import agent_loss
 from agent.model import DriveCoTAgent, model_inputs
 
@@ -167,7 +170,8 @@ def _config(name_or_path: str, overrides: list[str]) -> AgentConfig:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, required=True, help="dataset folder")
+    ap.add_argument("--data", type=Path, nargs="+", required=True,
+                    help="dataset folder(s): their splits are read together")
     ap.add_argument("--config", default="cpu-small", help="registered config name or JSON file")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config field (repeatable), e.g. --set enc_layers=3")
@@ -186,17 +190,30 @@ def main(argv: list[str] | None = None) -> None:
                     help="decode every frame once into memory (fast epochs at small sizes)")
     args = ap.parse_args(argv)
     cfg = _config(args.config, args.set)
-    train_set = open_split(args.data, "train", cfg.n_frames, cfg.image_hw, args.preload)
+    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    write_dataset_info(args.data, args.out)
+    trunk = DriveCoTAgent(cfg)  # frozen-trunk backbones: features once per frame
+    frozen = hasattr(trunk.backbone, "frame_features")
+
+    def split(name: str, train_split: bool) -> Dataset:
+        clips = open_clips(args.data, name, cfg, args.preload and not frozen)
+        if frozen:
+            return FeatureClips(clips, trunk, only_ok=train_split, log=log)
+        return join_clips(clips, only_ok=train_split)
+
+    train_set = split("train", True)
     if args.static_video:
         train_set = StaticVideoAugment(train_set)
-    val_set = None if args.no_val else open_split(args.data, "val", cfg.n_frames, cfg.image_hw,
-                                                     args.preload)
-    write_dataset_info(args.data, args.out)
+    val_set = None if args.no_val else split("val", False)
     tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                        workers=args.workers, log_every=args.log_every)
-    train(cfg, tcfg, train_set, args.out, val_set, init=args.init,
-          log=lambda s: print(s, file=sys.stderr, flush=True))
-
+    train(cfg, tcfg, train_set, args.out, val_set, init=args.init, log=log)
+    if val_set is not None and cfg.direct_decision is False:
+        best = load_model(args.out / BEST_FILE)
+        cal = calibrate(best, clip_loader(val_set, batch_size=tcfg.batch_size,
+                                          num_workers=tcfg.workers), torch.device("cpu"))
+        save_calibration(args.out, cal)
+        log(f"calibration.json: {json.dumps(cal['thresholds'])}")
 
 if __name__ == "__main__":
     main()

@@ -28,9 +28,17 @@ class GenerateConfig:
     point); record_lead_in: record the lead-in before the trigger too, from the run's start
     (its samples' timestamps are negative; with start_speed_share 0 these are the standing
     starts on an open road that a closed-loop agent meets at a route's start, and that the
-    trigger windows alone never show); shard_mb: shards are closed once they hold this many
-    MB; seed: the base of every job's seed (so a dataset is a function of its routes, this
-    config and this seed).
+    trigger windows alone never show); start_speed_random: each job's start speed share is
+    drawn uniformly from [0, start_speed_share] (from its seed) instead; shard_mb: shards are
+    closed once they hold this many MB; seed: the base of every job's seed (so a dataset is a
+    function of its routes, this config and this seed).
+
+    Who drives (on-policy data, DAgger): driver is a spec as `drivecot-eval --agent` takes
+    (scenarios.driver_spec; driver_config its --agent-config file). "expert": the expert
+    drives. Anything else drives while the expert steps in shadow on the same world and labels
+    every sample (expert.shadow); with probability `beta` per 2-4 s segment the expert's
+    control is applied instead. dagger_round numbers the round; the rows record driver,
+    round, beta and whether the expert drove at that sample.
     """
 
     resolution: tuple[int, int] = (704, 384)
@@ -44,8 +52,13 @@ class GenerateConfig:
     trigger_timeout_s: float = 60.0
     record_s: float = 20.0
     record_lead_in: bool = False
+    start_speed_random: bool = False
     shard_mb: float = 256.0
     seed: int = 0
+    driver: str = "expert"
+    driver_config: str = ""
+    beta: float = 0.0
+    dagger_round: int = 0
 
     def __post_init__(self) -> None:
         known = [r[0] for r in RIG_TABLE]
@@ -66,6 +79,10 @@ class GenerateConfig:
         if not 0.0 <= self.start_speed_share <= 1.0:
             raise ValueError(f"GenerateConfig: start_speed_share {self.start_speed_share!r} "
                              f"must be in [0, 1]")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"GenerateConfig: beta {self.beta!r} must be in [0, 1]")
+        if not self.driver:
+            raise ValueError("GenerateConfig: driver must name a driver (e.g. expert)")
         for name in ("lead_m", "trigger_timeout_s", "record_s", "shard_mb"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"GenerateConfig: {name} {getattr(self, name)!r} must be > 0")

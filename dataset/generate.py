@@ -222,6 +222,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit", type=int, default=None, help="only the first N scenarios")
     ap.add_argument("--seed", type=int, default=None, help="base seed of the jobs (0)")
     ap.add_argument("--shard-mb", type=float, default=None)
+    ap.add_argument("--driver", default=None,
+                    help="who drives, as drivecot-eval --agent (default: expert); any other "
+                         "driver drives with the expert in shadow labelling every sample")
+    ap.add_argument("--agent-config", default=None, help="the driver's config file")
+    ap.add_argument("--beta", type=float, default=None,
+                    help="with --driver: the chance per 2-4 s segment that the expert drives")
+    ap.add_argument("--round", type=int, default=None, help="DAgger round number (recorded)")
     ap.add_argument("--config", type=Path, default=None,
                     help="JSON file of GenerateConfig fields; the flags above override it")
     a = ap.parse_args(argv)
@@ -230,7 +237,9 @@ def main(argv: list[str] | None = None) -> int:
         kw: dict = {"resolution": parse_resolution(a.resolution) if a.resolution else None,
                     "lidar": False if a.no_lidar else None, "jpeg_quality": a.jpeg_quality,
                     "seed": a.seed, "shard_mb": a.shard_mb,
-                    "cameras": tuple(a.cameras) if a.cameras else None}
+                    "cameras": tuple(a.cameras) if a.cameras else None,
+                    "driver": a.driver, "driver_config": a.agent_config, "beta": a.beta,
+                    "dagger_round": a.round}
         cfg = replace(base, **{k: v for k, v in kw.items() if v is not None})
     except ValueError as e:
         ap.error(str(e))

@@ -26,7 +26,9 @@ from dataset.config import GenerateConfig
 from dataset.record import SampleRecorder
 from dataset.schema import CLASS_FIELDS
 from expert.driver import ExpertDriver
+from expert.shadow import ShadowExpert
 from scenarios.criteria import CriteriaConfig
+from scenarios.driver_spec import make_eval_driver
 from scenarios.registry import Scenario, make_scenario, route_arc
 from scenarios.route_file import RouteSpec, dense_route, scenarios_on_route
 from scenarios.runner import run_route
@@ -100,6 +102,15 @@ def class_counts(table: pa.Table) -> dict[str, dict[int, int]]:
     return out
 
 
+def job_driver(cfg: GenerateConfig, seed: int):
+    """Who drives a job: the expert, or `cfg.driver` with the expert in shadow labelling
+    (expert.shadow.ShadowExpert, the segments drawn from the job's seed)."""
+    if cfg.driver == "expert":
+        return ExpertDriver()
+    return ShadowExpert(make_eval_driver(cfg.driver, cfg.driver_config), beta=cfg.beta,
+                        seed=seed, label="expert")
+
+
 def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
     """Run one scenario job (module docstring). Raises ValueError when the scenario's trigger
     point is off its route or its type is unknown."""
@@ -132,10 +143,13 @@ def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
     rec = SampleRecorder(cfg, scenario, next_arc, seed)
     world = World(config)
     limit_mps = float(world.map.lanes.speed_limit[int(route.lanes[0])])
-    res = run_route(config, route, ExpertDriver(), seed, [scenario],
+    share = cfg.start_speed_share
+    if cfg.start_speed_random:
+        share *= float(np.random.default_rng([seed, 3]).uniform())
+    res = run_route(config, route, job_driver(cfg, seed), seed, [scenario],
                     max_s=cfg.trigger_timeout_s + cfg.record_s + 1.0, world=world, on_step=rec,
                     criteria_config=CriteriaConfig(infractions=False),
-                    start_speed=cfg.start_speed_share * limit_mps)
+                    start_speed=share * limit_mps)
     table = rec.table(job.scenario_id, job.episode_index)
     meta = {"scenario_id": job.scenario_id, "episode_index": job.episode_index,
             "type": s.type, "name": s.name, "route_id": str(spec.id),
@@ -148,5 +162,6 @@ def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
                      time.perf_counter() - t0, rss)
 
 
-__all__ = ["JobResult", "ScenarioJob", "class_counts", "job_seed", "plan_jobs", "run_job",
+__all__ = ["JobResult", "ScenarioJob", "class_counts", "job_driver", "job_seed", "plan_jobs",
+           "run_job",
            "weather_name"]

@@ -78,7 +78,7 @@ class SampleRecorder:
                 self.rows.clear()  # (a lead-in without its scenario is not kept)
                 return True
             if self.cfg.record_lead_in and tick % self._every == 0:
-                self.rows.append(self._sample(world, driver.last_cot, control, math.nan))
+                self.rows.append(self._sample(world, driver, control, math.nan))
             return False
         if self.rows and math.isnan(self.rows[0]["timestamp"]):  # the lead-in's, now known
             for r in self.rows:
@@ -88,12 +88,14 @@ class SampleRecorder:
             self.status = RECORDED
             return True
         if (tick if self.cfg.record_lead_in else k) % self._every == 0:
-            self.rows.append(self._sample(world, driver.last_cot, control,
+            self.rows.append(self._sample(world, driver, control,
                                           float(world.t - sc.t_trigger)))
         return False
 
-    def _sample(self, world, cot: CoT, control: tuple[float, float, float],
+    def _sample(self, world, driver, control: tuple[float, float, float],
                 timestamp: float) -> dict:
+        """One row: the sensors now, the driver's `last_cot` (the expert's, in shadow too)."""
+        cot: CoT = driver.last_cot
         obs = self.suite.observe(world, self.sensor_rng)
         row: dict = {c.id: encode_jpeg(obs[c.id], self.cfg.jpeg_quality)
                      for c in self.suite.cameras}
@@ -103,6 +105,8 @@ class SampleRecorder:
         row.update(frame_index=len(self.rows), timestamp=timestamp, sim_time=float(world.t),
                    ego_x_m=world.ego.x, ego_y_m=world.ego.y, ego_heading_rad=world.ego.heading,
                    throttle=control[0], steer=control[1], brake=control[2],
+                   driver=self.cfg.driver, dagger_round=self.cfg.dagger_round,
+                   beta=self.cfg.beta, expert_drove=bool(getattr(driver, "expert_drove", True)),
                    collision_actor_id=int(cot.collision_actor_id),
                    waypoints=np.asarray(cot.waypoints, np.float32).reshape(10, 2),
                    target_point=np.asarray(cot.target_point, np.float32).reshape(2),

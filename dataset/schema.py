@@ -10,7 +10,10 @@ Columns (P: perceived actors in that row, N: LiDAR returns in that row):
               dataset's resolution and JPEG quality (lossy: match the quality at inference)
   lidar       list<fixed_size_list<f32, 4>> (N, 4): x, y, z m in the sensor frame, intensity
   ego         ego_x_m, ego_y_m, ego_heading_rad f32 (world frame); throttle, steer, brake f32
-              (the expert's control)
+              (the control applied: the expert's unless another driver drove)
+  origin      driver str (the spec of who drove: "expert" or e.g. "ckpt:RUN/best.pt"),
+              dagger_round i16, beta f32, expert_drove bool (the expert's control was applied
+              at this sample; always true when the driver is the expert)
   CoT         every field of `expert.cot.CoT` (enums as i8 with names in the features, flags
               as bool, numbers f32 in their units, inf kept where the CoT has it),
               waypoints fixed_size_list (10, 2) f32 m and target_point (2,) f32 m in the ego
@@ -68,6 +71,8 @@ def row_schema(cameras: Sequence[str] = VIEWS, lidar: bool = True) -> pa.Schema:
         fields.append(pa.field("lidar", pa.list_(_vec(4))))
     fields += [pa.field(n, _F32) for n in ("ego_x_m", "ego_y_m", "ego_heading_rad",
                                            "throttle", "steer", "brake")]
+    fields += [pa.field("driver", pa.string()), pa.field("dagger_round", pa.int16()),
+               pa.field("beta", _F32), pa.field("expert_drove", pa.bool_())]
     fields += [pa.field(n, pa.bool_()) for n in FLAGS]
     fields += [pa.field(n, pa.int8()) for n in ENUMS]
     fields.append(pa.field("collision_actor_id", pa.int64()))

@@ -95,6 +95,7 @@ class RouteOutcome:
     scenario_types: tuple[str, ...]
     infraction_scenarios: tuple[str | None, ...]
     results_path: str
+    cot_on_policy: dict | None = None  # a shadow expert's per-head agreement (drivecot-eval)
 
     @staticmethod
     def of(results: dict, activity: ScenarioActivity, results_path: str) -> RouteOutcome:
@@ -149,6 +150,7 @@ def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: s
 _TOP = {"schema": str, "driver": str, "routes_source": str, "seed": int, "repetitions": int,
         "global": dict, "routes": list, "scenario_types": dict,
         "unattributed_infraction_counts": dict, "failed": list}
+_OPTIONAL = {"cot_on_policy": dict}
 _ROUTE = {"route_id": str, "town": str, "DS": float, "RC": float, "IS": float,
           "termination": str, "km_driven": float, "duration_s": float, "wall_s": float,
           "scenario_types": list, "infraction_counts": dict, "infractions": list,
@@ -181,7 +183,10 @@ def _check_counts(where: str, counts: dict) -> None:
 def validate_eval_summary(d: dict) -> None:
     """Raise ValueError naming the first field that does not follow the summary schema
     (module docstring), or a total that does not add up."""
-    _check("summary", d, _TOP)
+    _check("summary", {k: v for k, v in d.items() if k not in _OPTIONAL}, _TOP)
+    for k, t in _OPTIONAL.items():
+        if k in d and not isinstance(d[k], t):
+            raise ValueError(f"eval summary: {k} = {d[k]!r} must be {t.__name__}")
     if d["schema"] != EVAL_SCHEMA:
         raise ValueError(f"eval summary: schema {d['schema']!r} is not {EVAL_SCHEMA!r}")
     validate_summary(d["global"])
@@ -259,6 +264,17 @@ def summary_markdown(d: dict) -> str:
                        _counts_text(v["infraction_counts"]))
                       for t, v in d["scenario_types"].items()]),
              "", f"Unattributed infractions: {_counts_text(d['unattributed_infraction_counts'])}"]
+    if "cot_on_policy" in d:
+        lines += ["", "## CoT heads on policy (the expert in shadow as truth)", "",
+                  "Precision / recall of the driver's binary CoT heads against the expert's, "
+                  "every tick, at rest and moving.", "",
+                  *_table(("head", "rest P", "rest R", "moving P", "moving R", "all P",
+                           "all R", "rest tp/fp/fn"),
+                          [(h, *(v[s][m] if v[s][m] is not None else "-"
+                                 for s in ("rest", "moving", "all")
+                                 for m in ("precision", "recall")),
+                            "/".join(str(v["rest"][k]) for k in ("tp", "fp", "fn")))
+                           for h, v in d["cot_on_policy"].items()])]
     if d["failed"]:
         lines += ["", "## Failed routes", "",
                   *(f"- {f['route_id']}: {(f['error'].strip().splitlines() or [''])[-1]}"

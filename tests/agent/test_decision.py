@@ -52,7 +52,7 @@ def test_no_hazard_drives_at_the_speed_limit_and_turns_cautiously_in_a_junction(
     assert speed.tolist() == [ExpertConfig().cautious_turn_kmh]
 
 
-def test_ahead_prediction_is_used_only_when_an_ahead_vehicle_exists():
+def test_the_ahead_decision_decides_even_where_the_existence_head_misses_it():
     out = _outputs(ahead_exists=1, ahead_decision=int(AheadDecision.FOLLOW_AHEAD))
     out["ahead_rel_speed_kmh"] = torch.tensor([-10.0])
     out["ahead_distance_m"] = torch.tensor([20.0])
@@ -61,8 +61,33 @@ def test_ahead_prediction_is_used_only_when_an_ahead_vehicle_exists():
     assert math.isclose(cot.ahead_speed_kmh, 30.0) and math.isclose(cot.ahead_ttc_s, 7.2)
     assert cot.target_speed_kmh == expert.cot.ahead_target_kmh(
         AheadDecision.FOLLOW_AHEAD, 50.0, 30.0, 20.0)
-    out["ahead_exists"] = torch.tensor([[5.0, 0.0]])
-    assert predicted_cots(out, _inputs())[0].final_decision == FinalDecision.SPEED_LIMIT
+    out["ahead_exists"] = torch.tensor([[5.0, 0.0]])  # a missed existence must not hide it
+    cot = predicted_cots(out, _inputs())[0]
+    assert cot.ahead_exists and cot.final_decision == FinalDecision.FOLLOW_AHEAD
+    out["ahead_decision"] = torch.tensor([[5.0, 0, 0, 0, 0]])  # exists, at the speed limit
+    out["ahead_exists"] = torch.tensor([[0.0, 5.0]])
+    cot = predicted_cots(out, _inputs())[0]
+    assert cot.ahead_exists and cot.final_decision == FinalDecision.SPEED_LIMIT
+
+
+def test_a_collision_hazard_needs_an_actor_and_takes_the_likeliest_one():
+    out = _outputs(collision_hazard=1)  # the actor head says none
+    cot = predicted_cots(out, _inputs())[0]
+    assert not cot.collision_hazard and cot.final_decision == FinalDecision.SPEED_LIMIT
+    out["collision_actor"] = torch.tensor([[0.0, 5.0, 0, 0, 0]])
+    cot = predicted_cots(out, _inputs())[0]
+    assert cot.collision_hazard and cot.collision_actor == 1
+    assert cot.final_decision == FinalDecision.BRAKE
+    out["collision_hazard"] = torch.tensor([[5.0, 0.0]])  # an actor without the hazard
+    assert not predicted_cots(out, _inputs())[0].collision_hazard
+
+
+def test_calibrated_thresholds_move_a_binary_head():
+    out = _outputs()
+    out["light_hazard"] = torch.tensor([[0.0, -1.0]])
+    assert not predicted_cots(out, _inputs())[0].light_hazard
+    cot = predicted_cots(out, _inputs(), {"light_hazard": -1.5})[0]
+    assert cot.light_hazard and cot.final_decision == FinalDecision.BRAKE
 
 
 def test_direct_variant_takes_the_argmax_of_its_decision_head():
@@ -85,11 +110,13 @@ def test_make_cot_decides_from_labels():
 
 
 def test_prior_correction_undoes_the_focal_alpha_weighting():
-    from agent.decision import predict_class
+    from agent.decision import predict_class, prior_thresholds
 
     logits = torch.tensor([[0.0, 1.0], [0.0, 4.0], [2.0, 0.0]])
     assert predict_class(logits).tolist() == [1, 1, 0]
     # alpha 0.95 inflated the positive odds 19 times: log 19 = 2.94 of logit undone
-    assert predict_class(logits, 0.95).tolist() == [0, 1, 0]
+    thr = prior_thresholds(0.95)
+    assert math.isclose(thr["collision_hazard"], math.log(19))
+    assert predict_class(logits, thr["light_hazard"]).tolist() == [0, 1, 0]
     multi = torch.tensor([[0.0, 2.0, 1.0], [0.0, 4.0, 1.0]])
-    assert predict_class(multi, 0.95).tolist() == [1, 1]  # multi-class heads are unweighted
+    assert predict_class(multi, 2.94).tolist() == [1, 1]  # multi-class heads are unweighted

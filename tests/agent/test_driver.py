@@ -5,16 +5,23 @@ target speeds."""
 from __future__ import annotations
 
 import json
+import math
+from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import torch
 
-from agent.checkpoint import save_model
+from agent.calibration import save_calibration
+from agent.checkpoint import BEST_FILE, MODEL_FILE, save_model
+from agent.config import get_config
 from agent.data import DATASET_INFO
+from agent.decision import make_cot, prior_thresholds
 from agent.driver import CheckpointDriver, DriverConfig, direct_target_kmh
 from agent.model import DriveCoTAgent
 from expert.config import ExpertConfig
-from expert.cot import FinalDecision
+from expert.cot import FinalDecision, decide
 from sim.config import WorldConfig
 from sim.route import random_route
 from sim.sensors.camera import rig
@@ -22,13 +29,14 @@ from sim.world import World
 from tests.agent.helpers import tiny_config
 
 
-def _run(tmp_path, **overrides):
-    cfg = tiny_config(**overrides)
+def _run(tmp_path, base=None, **overrides):
+    cfg = base or tiny_config(**overrides)
     save_model(tmp_path, DriveCoTAgent(cfg), cfg)
     h, w = cfg.image_hw
     cams = {c.id: {"x": c.x, "y": c.y, "z": c.z, "roll": c.roll, "pitch": c.pitch,
                    "yaw": c.yaw, "fov": c.fov, "width": w * 2, "height": h * 2}
-            for c in rig()[: cfg.n_views]}
+            for c in rig() if not cfg.views or c.id in cfg.views}
+    cams = dict(list(cams.items())[: cfg.n_views])
     (tmp_path / DATASET_INFO).write_text(json.dumps({"cameras": cams, "jpeg_quality": 80}))
     return tmp_path
 
@@ -77,7 +85,84 @@ def test_driver_config_from_file(tmp_path):
     conf.write_text(json.dumps({"prior_correction": True, "every_ticks": 2}))
     d = CheckpointDriver.from_config_file(run, str(conf))
     assert d.config == DriverConfig(every_ticks=2, prior_correction=True)
-    assert d.alpha == d.mcfg.focal_alpha
+    assert d.thresholds == prior_thresholds(d.mcfg.focal_alpha)
     conf.write_text(json.dumps({"speed": 3}))
     with pytest.raises(ValueError, match=r"conf\.json: expected a JSON object of DriverConfig"):
         CheckpointDriver.from_config_file(run, str(conf))
+
+
+def test_a_weights_file_is_what_loads(tmp_path):
+    run = _run(tmp_path)
+    cfg = tiny_config()
+    other = DriveCoTAgent(cfg)
+    torch.nn.init.constant_(other.gru.out.bias, 0.5)
+    save_model(run, other, cfg, BEST_FILE)
+    best = CheckpointDriver(run / BEST_FILE)
+    assert torch.equal(best.model.gru.out.bias, other.gru.out.bias)
+    assert best.run == run
+    assert not torch.equal(CheckpointDriver(run).model.gru.out.bias, other.gru.out.bias)
+    (run / MODEL_FILE).unlink()  # a folder with only best.pt still runs from best.pt
+    assert CheckpointDriver(run / BEST_FILE).run == run
+
+
+def test_calibration_of_the_run_is_applied_unless_switched_off(tmp_path):
+    run = _run(tmp_path)
+    save_calibration(run, {"thresholds": {"light_hazard": -2.0}})
+    assert CheckpointDriver(run).thresholds == {"light_hazard": -2.0}
+    assert CheckpointDriver(run, DriverConfig(calibration=False)).thresholds is None
+
+
+def test_a_frozen_trunk_runs_once_per_frame(tmp_path):
+    cfg = get_config("cpu-effnet", pretrained=False, image_hw=(64, 96), pool_hw=(2, 3),
+                     d_model=32, n_heads=2, ffn_dim=64, gru_hidden=16)
+    run = _run(tmp_path, base=cfg)
+    d = CheckpointDriver(run)
+    calls = []
+    trunk = d.model.backbone.trunk
+    trunk.register_forward_hook(lambda m, i, o: calls.append(i[0].shape[0]))
+    _drive(d, 21)
+    assert calls == [3] * 5  # ticks 0, 5, ..., 20: three views, one frame each
+    assert all(f.is_floating_point() and f.shape[:2] == (3, 320) for f in d.frames.values())
+
+
+def _cot(**fields):
+    base = make_cot(dict(light_hazard=0, light_state=0, stop_sign_hazard=0,
+                         collision_hazard=0, collision_actor=0, junction=0,
+                         junction_distance_m=math.inf, command=4, ahead_exists=0,
+                         ahead_decision=0, path_class=0, ego_speed_kmh=0.0,
+                         speed_limit_kmh=30.0, ahead_distance_m=math.inf,
+                         ahead_speed_kmh=0.0, ahead_rel_speed_kmh=0.0, ahead_ttc_s=math.inf,
+                         waypoints=np.zeros((10, 2)), target_point=np.array([30.0, 0.0])))
+    cot = replace(base, **fields)
+    final, target = decide(cot)
+    return replace(cot, final_decision=final, target_speed_kmh=target)
+
+
+def test_a_stop_sign_is_cleared_by_a_full_stop(tmp_path):
+    d = CheckpointDriver(_run(tmp_path))
+    _drive(d, 1)
+    ego = SimpleNamespace(xy=np.array([0.0, 0.0]), speed=2.0)
+    sign = _cot(stop_sign_hazard=True)
+    assert d._stop_sign_state(sign, ego).final_decision == FinalDecision.BRAKE  # moving
+    ego.speed = 0.05
+    cleared = d._stop_sign_state(sign, ego)  # the full stop clears it
+    assert not cleared.stop_sign_hazard and cleared.target_speed_kmh == 30.0
+    ego.xy, ego.speed = np.array([10.0, 0.0]), 5.0
+    assert d._stop_sign_state(sign, ego).final_decision != FinalDecision.BRAKE
+    ego.xy = np.array([30.0, 0.0])  # past stop_clear_m: the next sign counts again
+    assert d._stop_sign_state(sign, ego).final_decision == FinalDecision.BRAKE
+
+
+def test_creep_after_a_long_untrusted_stop_and_never_at_a_red_light(tmp_path):
+    for config, cot, creeps in ((DriverConfig(), _cot(collision_hazard=True), True),
+                                (DriverConfig(creep=False), _cot(collision_hazard=True), False),
+                                (DriverConfig(), _cot(light_hazard=True), False),
+                                (DriverConfig(), _cot(ahead_exists=True, ahead_distance_m=3.0,
+                                                      ahead_decision=4), False)):
+        d = CheckpointDriver(_run(tmp_path / str(len(list(tmp_path.iterdir())))), config)
+        _drive(d, 1)
+        d.last_cot, d.rest_ticks = cot, 0
+        wait = round(config.creep_after_s / d.dt)
+        targets = [d._creep_kmh(0.0, 0.0) for _ in range(wait + 5)]
+        assert targets[: wait - 1] == [0.0] * (wait - 1)
+        assert (targets[-1] == config.creep_kmh) is creeps

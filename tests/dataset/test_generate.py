@@ -197,3 +197,32 @@ def test_lead_in_of_a_scenario_never_triggered_is_not_kept(routes_xml):
     res = run_job(job, replace(TINY, record_lead_in=True, start_speed_share=0.0,
                                trigger_timeout_s=1.0))
     assert res.meta["termination"] == TRIGGER_TIMEOUT and res.table.num_rows == 0
+
+
+def test_on_policy_jobs_are_driven_by_the_driver_and_labelled_by_the_expert(routes_xml):
+    """DAgger: IDM drives (it ignores lights and signs), the expert in shadow labels every
+    sample, and takes over in about a beta share of the 2-4 s segments."""
+    job = plan_jobs(read_routes(routes_xml), "tiny")[0]
+    base = replace(TINY, record_s=6.0, start_speed_share=0.0, record_lead_in=True)
+    expert = run_job(job, base).table
+    assert set(expert.column("driver").to_pylist()) == {"expert"}
+    assert all(expert.column("expert_drove").to_pylist())
+    cfg = replace(base, driver="idm", beta=0.0, dagger_round=2)
+    idm = run_job(job, cfg).table
+    assert idm.num_rows > 4
+    assert set(idm.column("driver").to_pylist()) == {"idm"}
+    assert set(idm.column("dagger_round").to_pylist()) == {2}
+    assert not any(idm.column("expert_drove").to_pylist())
+    # the labels are the expert's CoT (waypoints, decisions), not IDM's (which has none)
+    assert idm.column("text_decision").null_count == 0
+    assert np.isfinite(np.asarray(idm.column("waypoints").combine_chunks().flatten()
+                                  .flatten())).all()
+    # a different drive: IDM's controls differ from the expert's on the same job
+    n = min(idm.num_rows, expert.num_rows)
+    assert not np.allclose(idm.column("throttle").to_numpy()[:n],
+                           expert.column("throttle").to_numpy()[:n])
+    again = run_job(job, cfg).table
+    assert again.equals(idm)  # deterministic
+    full = run_job(job, replace(cfg, beta=1.0)).table
+    assert all(full.column("expert_drove").to_pylist())
+    assert np.array_equal(full.column("throttle").to_numpy(), expert.column("throttle").to_numpy())

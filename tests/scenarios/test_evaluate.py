@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from agent import evaluate as ev
+from scenarios import driver_spec
 from scenarios.agent_driver import AgentDriver
 from scenarios.criteria import INFRACTION_KINDS, Infraction
 from scenarios.drivers import IDMDriver
@@ -157,7 +158,8 @@ def test_make_eval_driver_resolves_every_form(monkeypatch):
 
 
 def test_ckpt_driver_is_imported_lazily_with_a_clear_error(monkeypatch):
-    monkeypatch.setattr(ev, "CHECKPOINT_DRIVER", "agent.no_such_driver:CheckpointDriver")
+    monkeypatch.setattr(driver_spec, "CHECKPOINT_DRIVER",
+                        "agent.no_such_driver:CheckpointDriver")
     with pytest.raises(ev.DriverSpecError, match=r"ckpt:run/best.pt needs agent.no_such_driver"):
         ev.make_eval_driver("ckpt:run/best.pt")
 
@@ -299,3 +301,25 @@ def test_repetitions_below_one_are_refused(routes_xml, tmp_path, capsys):
     assert ev.main(["--agent", "idm", "--routes", str(routes_xml), "--out",
                     str(tmp_path / "x"), "--repetitions", "0"]) == 2
     assert "--repetitions 0: must be at least 1" in capsys.readouterr().err
+
+
+def test_a_cot_driver_is_shadowed_by_the_expert_per_head(routes_xml, tmp_path):
+    """A driver whose CoT always claims a red light: the shadow expert's counts show it, in
+    each route's cot_on_policy.json, summary.json and summary.md; --no-shadow leaves it out."""
+    out = tmp_path / "liar"
+    agent = "tests.expert.test_shadow:Liar"
+    assert ev.main(["--agent", agent, "--routes", str(routes_xml), "--out", str(out),
+                    *ARGS]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    validate_eval_summary(s)
+    light = s["cot_on_policy"]["light_hazard"]
+    per_route = [json.loads((out / "routes" / r / "cot_on_policy.json").read_text())
+                 for r in ("r0", "r1")]
+    assert light["all"]["fp"] == sum(r["light_hazard"]["all"]["fp"] for r in per_route) > 0
+    assert light["all"]["fn"] == 0 and light["all"]["precision"] < 1.0
+    assert s["cot_on_policy"]["junction"]["all"]["fp"] == 0  # the rest is the expert's own
+    assert "## CoT heads on policy" in (out / "summary.md").read_text()
+    plain = tmp_path / "plain"
+    assert ev.main(["--agent", agent, "--routes", str(routes_xml), "--out", str(plain),
+                    "--no-shadow", *ARGS]) == 0
+    assert "cot_on_policy" not in json.loads((plain / "summary.json").read_text())
