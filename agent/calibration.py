@@ -1,11 +1,14 @@
 """Per-head decision thresholds of the binary CoT heads, calibrated on validation data.
 
-A binary head predicts 1 where logit_1 - logit_0 exceeds its threshold (agent.decision).
+A binary head predicts 1 where logit_1 - logit_0 exceeds its threshold, and a class of
+agent.decision.CLASS_CUTS (the ahead decision's brake) where its logit exceeds the largest
+other one by its threshold (agent.decision).
 `calibrate` picks, per head, the threshold that maximises the F1 of the positive class on a
-split the checkpoint was not trained on (the collision hazard under the rule it is used with:
-the actor head must name an actor), and `drivecot-train` writes the result as
+split the checkpoint was not trained on, and `drivecot-train` writes the result as
 `calibration.json` beside `best.pt`; the closed-loop driver and `drivecot-eval-open` apply it.
-Eval routes never enter it.
+Eval routes never enter it. Again for a run, on other validation data:
+
+    python -m agent.calibration RUN --data DIR [DIR ...] [--split val]
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader
 
-from agent.decision import BINARY_NAMES
+from agent.decision import BINARY_NAMES, CLASS_CUTS, margin
 from agent.model import model_inputs
 
 CALIBRATION_FILE = "calibration.json"
@@ -49,31 +52,28 @@ def calibrate(model: nn.Module, loader: DataLoader, device: torch.device) -> dic
     """{"thresholds": head -> logit-difference threshold, "f1": head -> F1 there,
     "f1_argmax": head -> F1 of the plain argmax, "positives": head -> count, "samples": N}
     over the loader's samples."""
-    diffs: dict[str, list[np.ndarray]] = {n: [] for n in BINARY_NAMES}
-    truth: dict[str, list[np.ndarray]] = {n: [] for n in BINARY_NAMES}
-    actor: list[np.ndarray] = []
+    cuts = {n: (n, 1) for n in BINARY_NAMES} | CLASS_CUTS  # key -> (head, class)
+    diffs: dict[str, list[np.ndarray]] = {n: [] for n in cuts}
+    truth: dict[str, list[np.ndarray]] = {n: [] for n in cuts}
     model.eval()
     with torch.inference_mode():
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             out = model(*model_inputs(batch))
-            for n in BINARY_NAMES:
-                diffs[n].append((out[n][:, 1] - out[n][:, 0]).float().cpu().numpy())
-                truth[n].append(batch[n].cpu().numpy() > 0)
-            actor.append(out["collision_actor"].argmax(1).cpu().numpy() != 0)
+            for n, (head, c) in cuts.items():
+                diffs[n].append(margin(out[head], c).cpu().numpy())
+                truth[n].append(batch[head].cpu().numpy() == c)
     result: dict = {"thresholds": {}, "f1": {}, "f1_argmax": {}, "positives": {}}
-    has_actor = np.concatenate(actor)
-    for n in BINARY_NAMES:
+    for n in cuts:
         d, t = np.concatenate(diffs[n]), np.concatenate(truth[n])
-        gate = has_actor if n == "collision_hazard" else np.ones_like(t)
-        thr, f1 = best_threshold(d, t, gate)
-        pred0 = (d > 0) & gate
+        thr, f1 = best_threshold(d, t)
+        pred0 = d > 0
         result["thresholds"][n] = thr
         result["f1"][n] = round(f1, 4)
         result["f1_argmax"][n] = round(2 * float((pred0 & t).sum()) / max(
             int(pred0.sum()) + int(t.sum()), 1), 4)
         result["positives"][n] = int(t.sum())
-    result["samples"] = len(has_actor)
+    result["samples"] = len(d)
     return result
 
 
@@ -87,6 +87,35 @@ def load_thresholds(run: Path) -> dict[str, float] | None:
     if not path.exists():
         return None
     return {k: float(v) for k, v in json.loads(path.read_text())["thresholds"].items()}
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Calibrate RUN/best.pt on the split of the datasets and write RUN/calibration.json."""
+    import argparse
+    import sys
+
+    from agent.checkpoint import load_model
+    from agent.data import clip_loader, open_clips
+    from agent.features import FeatureClips
+
+    ap = argparse.ArgumentParser(prog="python -m agent.calibration", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--data", type=Path, nargs="+", required=True)
+    ap.add_argument("--split", default="val")
+    ap.add_argument("--batch-size", type=int, default=32)
+    a = ap.parse_args(argv)
+    model = load_model(a.run / "best.pt")
+    clips = open_clips(a.data, a.split, model.cfg)
+    data = (FeatureClips(clips, model) if hasattr(model.backbone, "frame_features")
+            else clips[0] if len(clips) == 1 else torch.utils.data.ConcatDataset(clips))
+    cal = calibrate(model, clip_loader(data, batch_size=a.batch_size), torch.device("cpu"))
+    save_calibration(a.run, cal)
+    print(json.dumps(cal), file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
 
 
 __all__ = ["CALIBRATION_FILE", "best_threshold", "calibrate", "load_thresholds",

@@ -18,6 +18,8 @@ from agent.model import DriveCoTAgent
 
 MODEL_FILE, CONFIG_FILE, STATE_FILE = "model.pt", "config.json", "train_state.pt"
 BEST_FILE = "best.pt"  # the epoch with the best validation score (else the last one)
+DEFAULT_RUN = Path(__file__).parent / "weights" / "default"
+"""The shipped default agent (its MODEL_CARD.md says how it was made): `ckpt:default`."""
 
 
 def _save(obj: Any, path: Path) -> None:
@@ -34,8 +36,9 @@ def save_model(run: Path, model: nn.Module, cfg: AgentConfig, name: str = MODEL_
 
 def run_and_weights(path: str | Path) -> tuple[Path, Path]:
     """(run folder, weights file) of a run folder (its model.pt) or of a weights file in one
-    (RUN/best.pt); a clear error when neither exists."""
-    path = Path(path)
+    (RUN/best.pt), "default" the shipped agent's best.pt; a clear error when neither
+    exists."""
+    path = DEFAULT_RUN / BEST_FILE if str(path) == "default" else Path(path)
     run, weights = (path.parent, path) if path.suffix == ".pt" else (path, path / MODEL_FILE)
     for p in (weights, run / CONFIG_FILE):
         if not p.is_file():

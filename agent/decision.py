@@ -31,6 +31,17 @@ from sim.types import LightState, RoadOption
 DECISION_INPUTS = ("ego_speed_kmh", "command", "target_point", "speed_limit_kmh")
 CLASS_NAMES = frozenset(h.name for h in COT_CLASS_HEADS)
 BINARY_NAMES = tuple(h.name for h in COT_CLASS_HEADS if h.classes == 2)
+CLASS_CUTS = {"ahead_decision.brake": ("ahead_decision", int(AheadDecision.BRAKE))}
+"""Calibrated classes of multi-class heads ("head.class" -> (head, class index)): the class
+is predicted where its logit exceeds the largest other logit by the threshold, else the
+argmax of the others."""
+
+
+def margin(logits: torch.Tensor, c: int) -> torch.Tensor:
+    """(B,) logit of class `c` minus the largest other logit (for a binary head with c = 1:
+    logit_1 - logit_0)."""
+    others = torch.cat([logits[:, :c], logits[:, c + 1:]], dim=1)
+    return (logits[:, c] - others.max(dim=1).values).float()
 
 
 def make_cot(v: Mapping[str, Any]) -> CoT:
@@ -79,19 +90,24 @@ def predict_class(logits: torch.Tensor, threshold: float | None = None) -> torch
 
 def predicted_classes(out: Mapping[str, torch.Tensor],
                       thresholds: Mapping[str, float] | None = None) -> dict[str, torch.Tensor]:
-    """Every class head's predicted class (B,) with the decision rules the CoT needs:
-    - a collision hazard needs both collision heads: the hazard fires (its threshold) and the
-      actor head names an actor (argmax over the classes but none). Neither head alone brakes,
-      so a hazard "with no actor" cannot happen and calibration sees the rule it is used with;
+    """Every class head's predicted class (B,) (binary heads and the CLASS_CUTS classes by
+    their thresholds, the rest by argmax) with the decision rules the CoT needs:
+    - the collision hazard head alone decides a hazard (its threshold), and the actor of a
+      hazard is the actor head's likeliest actor class (its argmax over the classes but none),
+      so a hazard "with no actor" cannot happen (the actor head, trained on ~4 % positives,
+      names an actor far less often than the hazard fires);
     - an ahead vehicle exists where its head says so or the ahead decision is not the speed
       limit (the decision is what `decide` uses; a missed existence must not hide a brake)."""
     thr = thresholds or {}
     cls = {k: predict_class(t, thr.get(k)) for k, t in out.items() if k in CLASS_NAMES}
+    for key, (head, c) in CLASS_CUTS.items():
+        if key in thr and head in out:
+            rest = out[head].clone()
+            rest[:, c] = -torch.inf
+            cls[head] = torch.where(margin(out[head], c) > thr[key], c, rest.argmax(dim=1))
     if "collision_hazard" in cls:
         actor = out["collision_actor"][:, 1:].argmax(dim=1) + 1
-        hazard = cls["collision_hazard"].bool() & (cls["collision_actor"] != 0)
-        cls["collision_hazard"] = hazard.long()
-        cls["collision_actor"] = torch.where(hazard, actor, 0)
+        cls["collision_actor"] = torch.where(cls["collision_hazard"].bool(), actor, 0)
     if "ahead_exists" in cls:
         ahead = cls["ahead_decision"] != int(AheadDecision.SPEED_LIMIT)
         cls["ahead_exists"] = (cls["ahead_exists"].bool() | ahead).long()

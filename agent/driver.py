@@ -37,8 +37,9 @@ from dataset.schema import VIEWS
 from expert.config import ExpertConfig
 from expert.cot import CoT, FinalDecision, decide
 from expert.forecast import pid_control
+from expert.navigation import Navigation, navigation
 from expert.pid import PID
-from expert.route_view import RouteView, next_junction, target_point, to_ego
+from expert.route_view import RouteView, to_ego
 from sim.map import Map
 from sim.route import Route
 from sim.sensors.camera import CameraSpec, rig
@@ -87,9 +88,12 @@ class DriverConfig:
 def direct_target_kmh(decision: FinalDecision, speed_limit_kmh: float, ego_kmh: float,
                       cfg: ExpertConfig) -> float:
     """Target speed (km/h) of a direct-variant decision (it predicts no ahead speed): follow
-    holds the current speed, slow down takes a share of it, the rest as the expert."""
+    holds the current speed but at least the near-static approach speed (from rest, holding
+    the current speed would never start), slow down takes a share of it, the rest as the
+    expert."""
     return {FinalDecision.SPEED_LIMIT: speed_limit_kmh,
-            FinalDecision.FOLLOW_AHEAD: min(ego_kmh, speed_limit_kmh),
+            FinalDecision.FOLLOW_AHEAD: min(max(ego_kmh, cfg.ahead.near_static_target_kmh),
+                                            speed_limit_kmh),
             FinalDecision.SLOW_DOWN: cfg.ahead.slow_down_factor * ego_kmh,
             FinalDecision.SLOW_APPROACH: cfg.ahead.near_static_target_kmh,
             FinalDecision.CAUTIOUS_TURN: min(cfg.cautious_turn_kmh, speed_limit_kmh),
@@ -110,103 +114,40 @@ def dataset_cameras(run: Path) -> tuple[tuple[CameraSpec, ...], int]:
     return specs, int(info["jpeg_quality"])
 
 
-class CheckpointDriver:
-    """The agent of the run folder `run` (agent.checkpoint) as a driver (module docstring)."""
+class CoTDriver:
+    """The decision layer every CoT driver shares: a CoT (`_infer`, every `every_ticks`
+    ticks) -> `expert.cot.decide`'s target speed, with the stop-sign cleared state and the
+    creep safety net (DriverConfig); the planned waypoints -> steering; the expert's PIDs.
+    A subclass's `_infer(world, kmh, nav)` (nav: expert.navigation's inputs, as the expert
+    labels them) sets `last_cot` (None for a driver without one), `target_kmh` and
+    `plan_world` (10, 2) world frame; it may call `_stop_sign_state`."""
 
-    name = "agent"
+    name = "cot"
 
-    def __init__(self, run: str | Path, config: DriverConfig | None = None):
-        self.run, weights = run_and_weights(run)  # RUN/best.pt loads best.pt, RUN model.pt
+    def __init__(self, config: DriverConfig | None = None):
         self.config = config or DriverConfig()
-        self.model = load_model(weights).eval()
-        self.mcfg = self.model.cfg
-        cams, self.quality = dataset_cameras(self.run)
-        if self.mcfg.views:
-            by_id = {c.id: c for c in cams}
-            cams = tuple(by_id[v] for v in self.mcfg.views)
-        if len(cams) != self.mcfg.n_views:
-            raise ValueError(f"{self.run}: the model takes {self.mcfg.n_views} views, the "
-                             f"dataset has {len(cams)} cameras")
-        self.suite = SensorSuite(cams)
-        h, w = self.mcfg.image_hw
-        self.size = (w, h)
-        self.flag = reduced_flag((cams[0].width, cams[0].height), self.size)
         self.expert_cfg = ExpertConfig()
         self.last_cot: CoT | None = None
-        self.thresholds = (prior_thresholds(self.mcfg.focal_alpha) if self.config.prior_correction
-                           else load_thresholds(self.run) if self.config.calibration else None)
-        self.frozen = hasattr(self.model.backbone, "frame_features")
-        torch.set_num_threads(self.config.threads)
-
-    @classmethod
-    def from_config_file(cls, run: str | Path, config_file: str = "") -> CheckpointDriver:
-        """The driver of `run` with DriverConfig fields from a JSON file (drivecot-eval's
-        --agent-config); defaults when `config_file` is empty. Unknown fields raise naming
-        the file."""
-        if not config_file:
-            return cls(run)
-        d = json.loads(Path(config_file).read_text())
-        names = {f.name for f in fields(DriverConfig)}
-        if not isinstance(d, dict) or set(d) - names:
-            raise ValueError(f"{config_file}: expected a JSON object of DriverConfig fields "
-                             f"{sorted(names)}, got {d!r}")
-        return cls(run, DriverConfig(**d))
 
     def reset(self, world_map: Map, route: Route) -> None:
         self.map = world_map
         self.view = RouteView(route)
         self.in_junction = world_map.lanes.junction[route.lanes] >= 0
         self.lon, self.lat = PID(self.expert_cfg.lon), PID(self.expert_cfg.lat)
-        self.rng = np.random.default_rng(self.config.seed)
-        self.frames: dict[int, torch.Tensor] = {}  # tick -> (V, 3, H, W) uint8 or features
         self.tick = 0
-        self.plan_world: np.ndarray | None = None  # predicted waypoints (10, 2), world frame
+        self.plan_world: np.ndarray | None = None  # planned waypoints (10, 2), world frame
         self.target_kmh = 0.0
         self.last_cot = None
         self.stop_cleared_at: np.ndarray | None = None  # ego xy where it stopped for a sign
         self.rest_ticks = 0  # consecutive ticks at rest
         self.creep_ticks = 0  # ticks of creeping left
 
-    def _observe(self, world) -> np.ndarray:
-        obs = self.suite.observe(world, self.rng)
-        h, w = self.mcfg.image_hw
-        out = np.empty((len(self.suite.cameras), 3, h, w), np.uint8)
-        for v, cam in enumerate(self.suite.cameras):
-            decode_jpeg(encode_jpeg(obs[cam.id], self.quality), self.flag, self.size, out[v])
-        return out
+    def _infer(self, world, kmh: float, nav: Navigation) -> None:
+        raise NotImplementedError
 
-    def _infer(self, world, kmh: float, limit_kmh: float) -> None:
-        e = world.ego
-        frame = torch.from_numpy(self._observe(world))
-        with torch.inference_mode():  # a frozen trunk runs once per frame, not per clip
-            self.frames[self.tick] = self.model.frame_features(frame) if self.frozen else frame
-        first = min(self.frames)
-        ticks = [max(self.tick - k * FRAME_GAP_TICKS, first)
-                 for k in range(self.mcfg.n_frames - 1, -1, -1)]
-        self.frames = {t: f for t, f in self.frames.items()
-                       if t > self.tick - (self.mcfg.n_frames - 1) * FRAME_GAP_TICKS - 1}
-        clip = torch.stack([self.frames[t] for t in ticks], dim=1)  # (V, T, 3, H, W) or feats
-        junction = world.ego_lane >= 0 and self.map.lanes.junction[world.ego_lane] >= 0
-        half = world.config.ego.length_m / 2
-        _, command = next_junction(self.view, self.in_junction,
-                                   self.expert_cfg.command_lookahead_m, half, bool(junction))
-        tp = target_point(self.view, e.xy, e.heading, self.expert_cfg.target_point_m)
-        inputs = {"ego_speed_kmh": torch.tensor([kmh], dtype=torch.float32),
-                  "command": torch.tensor([int(command)]),
-                  "target_point": torch.tensor(tp[None], dtype=torch.float32),
-                  "speed_limit_kmh": torch.tensor([limit_kmh], dtype=torch.float32)}
-        with torch.inference_mode():
-            out = self.model(clip[None], inputs["ego_speed_kmh"], inputs["command"],
-                             inputs["target_point"])
-        if self.mcfg.direct_decision:
-            final, _ = final_decisions(out, inputs)
-            self.target_kmh = direct_target_kmh(FinalDecision(int(final[0])), limit_kmh, kmh,
-                                                self.expert_cfg)
-        else:
-            cot = self._stop_sign_state(predicted_cots(out, inputs, self.thresholds)[0], e)
-            self.last_cot = cot
-            self.target_kmh = cot.target_speed_kmh
-        wp = out["waypoints"][0].double().numpy()  # (10, 2) ego frame
+    def _plan(self, e, waypoints_ego: np.ndarray) -> None:
+        """Keep waypoints (10, 2) of the ego frame now as the plan, in the world frame."""
+        wp = np.asarray(waypoints_ego, np.float64)
         c, s = math.cos(e.heading), math.sin(e.heading)
         self.plan_world = e.xy + np.stack([wp[:, 0] * c - wp[:, 1] * s,
                                            wp[:, 0] * s + wp[:, 1] * c], axis=1)
@@ -248,10 +189,9 @@ class CheckpointDriver:
         self.dt = world.dt
         self.view.update(e.xy)
         kmh = e.speed * 3.6
-        lane = world.ego_lane if world.ego_lane >= 0 else int(self.view.route.lanes[self.view.i])
-        limit_kmh = float(self.map.lanes.speed_limit[lane]) * 3.6
         if self.tick % self.config.every_ticks == 0 or self.plan_world is None:
-            self._infer(world, kmh, limit_kmh)
+            self._infer(world, kmh, navigation(world, self.view, self.in_junction,
+                                               self.expert_cfg, world.config.ego.length_m / 2))
         self.tick += 1
         ahead = to_ego(self.plan_world, e.xy, e.heading)
         k = int(np.argmax(ahead[:, 0] > 1.0)) if np.any(ahead[:, 0] > 1.0) else len(ahead) - 1
@@ -261,5 +201,87 @@ class CheckpointDriver:
                            math.atan2(wy, wx), steer_scale)
 
 
-__all__ = ["CheckpointDriver", "DriverConfig",
+class CheckpointDriver(CoTDriver):
+    """The agent of the run folder `run` (agent.checkpoint) as a driver (module docstring)."""
+
+    name = "agent"
+
+    def __init__(self, run: str | Path, config: DriverConfig | None = None):
+        super().__init__(config)
+        self.run, weights = run_and_weights(run)  # RUN/best.pt loads best.pt, RUN model.pt
+        self.model = load_model(weights).eval()
+        self.mcfg = self.model.cfg
+        cams, self.quality = dataset_cameras(self.run)
+        if self.mcfg.views:
+            by_id = {c.id: c for c in cams}
+            cams = tuple(by_id[v] for v in self.mcfg.views)
+        if len(cams) != self.mcfg.n_views:
+            raise ValueError(f"{self.run}: the model takes {self.mcfg.n_views} views, the "
+                             f"dataset has {len(cams)} cameras")
+        self.suite = SensorSuite(cams)
+        h, w = self.mcfg.image_hw
+        self.size = (w, h)
+        self.flag = reduced_flag((cams[0].width, cams[0].height), self.size)
+        self.thresholds = (prior_thresholds(self.mcfg.focal_alpha) if self.config.prior_correction
+                           else load_thresholds(self.run) if self.config.calibration else None)
+        self.frozen = hasattr(self.model.backbone, "frame_features")
+        torch.set_num_threads(self.config.threads)
+
+    @classmethod
+    def from_config_file(cls, run: str | Path, config_file: str = "") -> CheckpointDriver:
+        """The driver of `run` with DriverConfig fields from a JSON file (drivecot-eval's
+        --agent-config); defaults when `config_file` is empty. Unknown fields raise naming
+        the file."""
+        if not config_file:
+            return cls(run)
+        d = json.loads(Path(config_file).read_text())
+        names = {f.name for f in fields(DriverConfig)}
+        if not isinstance(d, dict) or set(d) - names:
+            raise ValueError(f"{config_file}: expected a JSON object of DriverConfig fields "
+                             f"{sorted(names)}, got {d!r}")
+        return cls(run, DriverConfig(**d))
+
+    def reset(self, world_map: Map, route: Route) -> None:
+        super().reset(world_map, route)
+        self.rng = np.random.default_rng(self.config.seed)
+        self.frames: dict[int, torch.Tensor] = {}  # tick -> (V, 3, H, W) uint8 or features
+
+    def _observe(self, world) -> np.ndarray:
+        obs = self.suite.observe(world, self.rng)
+        h, w = self.mcfg.image_hw
+        out = np.empty((len(self.suite.cameras), 3, h, w), np.uint8)
+        for v, cam in enumerate(self.suite.cameras):
+            decode_jpeg(encode_jpeg(obs[cam.id], self.quality), self.flag, self.size, out[v])
+        return out
+
+    def _infer(self, world, kmh: float, nav: Navigation) -> None:
+        e, limit_kmh = world.ego, nav.speed_limit_kmh
+        frame = torch.from_numpy(self._observe(world))
+        with torch.inference_mode():  # a frozen trunk runs once per frame, not per clip
+            self.frames[self.tick] = self.model.frame_features(frame) if self.frozen else frame
+        first = min(self.frames)
+        ticks = [max(self.tick - k * FRAME_GAP_TICKS, first)
+                 for k in range(self.mcfg.n_frames - 1, -1, -1)]
+        self.frames = {t: f for t, f in self.frames.items()
+                       if t > self.tick - (self.mcfg.n_frames - 1) * FRAME_GAP_TICKS - 1}
+        clip = torch.stack([self.frames[t] for t in ticks], dim=1)  # (V, T, 3, H, W) or feats
+        inputs = {"ego_speed_kmh": torch.tensor([kmh], dtype=torch.float32),
+                  "command": torch.tensor([int(nav.command)]),
+                  "target_point": torch.tensor(nav.target_point[None], dtype=torch.float32),
+                  "speed_limit_kmh": torch.tensor([limit_kmh], dtype=torch.float32)}
+        with torch.inference_mode():
+            out = self.model(clip[None], inputs["ego_speed_kmh"], inputs["command"],
+                             inputs["target_point"])
+        if self.mcfg.direct_decision:
+            final, _ = final_decisions(out, inputs)
+            self.target_kmh = direct_target_kmh(FinalDecision(int(final[0])), limit_kmh, kmh,
+                                                self.expert_cfg)
+        else:
+            cot = self._stop_sign_state(predicted_cots(out, inputs, self.thresholds)[0], e)
+            self.last_cot = cot
+            self.target_kmh = cot.target_speed_kmh
+        self._plan(e, out["waypoints"][0].double().numpy())
+
+
+__all__ = ["CheckpointDriver", "CoTDriver", "DriverConfig",
            "dataset_cameras", "direct_target_kmh"]

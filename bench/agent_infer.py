@@ -2,9 +2,12 @@
 step (network forward, the CoT record built from the predictions and the expert's `decide`).
 
 `cpu-small` at its resolution (128x224) and `paper` at 384x704 (null when torchvision, the
-extra `video`, is not installed). Random weights and images: speed does not depend on them.
-Prints one JSON object as its last line: cpu_small_fps, paper_fps (median over the timed
-steps), parameter counts, device.
+extra `video`, is not installed). `cpu-effnet` (the default recipe: a frozen trunk) as the
+closed-loop driver runs it: the trunk on the new frame's views only (the clip's older frames
+were computed at their own inference), then the rest on the clip's trunk features.
+Random weights and images: speed does not depend on them.
+Prints one JSON object as its last line: cpu_small_fps, cpu_effnet_fps, paper_fps (median
+over the timed steps), parameter counts, device.
 """
 
 from __future__ import annotations
@@ -47,6 +50,27 @@ def fps(name: str, steps: int) -> tuple[float, int]:
     return 1.0 / float(np.median(times)), count_parameters(model)
 
 
+def fps_frozen(name: str, steps: int) -> tuple[float, int]:
+    """fps() of a frozen-trunk config as agent.driver runs it (module docstring)."""
+    cfg = get_config(name, pretrained=False)
+    model = DriveCoTAgent(cfg).eval()
+    frame = torch.randint(0, 256, (cfg.n_views, 3, *cfg.image_hw), dtype=torch.uint8)
+    inputs = {"ego_speed_kmh": torch.tensor([40.0]), "command": torch.tensor([4]),
+              "target_point": torch.tensor([[30.0, 0.0]]), "speed_limit_kmh": torch.tensor([50.0])}
+    times = []
+    with torch.inference_mode():
+        old = model.frame_features(frame)
+        for i in range(steps + 2):  # two warm-up steps
+            t0 = time.perf_counter()
+            new = model.frame_features(frame)
+            clip = torch.stack([old] * (cfg.n_frames - 1) + [new], dim=1)[None]
+            out = model(clip, inputs["ego_speed_kmh"], inputs["command"], inputs["target_point"])
+            final_decisions(out, inputs)
+            if i >= 2:
+                times.append(time.perf_counter() - t0)
+    return 1.0 / float(np.median(times)), count_parameters(model)
+
+
 def cpu_name() -> str:
     try:
         with open("/proc/cpuinfo") as f:
@@ -64,12 +88,14 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     small_fps, small_params = fps("cpu-small", args.steps)
+    effnet_fps, effnet_params = fps_frozen("cpu-effnet", args.steps)
     paper_fps, paper_params = (fps("paper", args.paper_steps)
                                if importlib.util.find_spec("torchvision") else (None, None))
     print(json.dumps({
-        "cpu_small_fps": round(small_fps, 1),
+        "cpu_small_fps": round(small_fps, 1), "cpu_effnet_fps": round(effnet_fps, 1),
         "paper_fps": None if paper_fps is None else round(paper_fps, 3),
-        "cpu_small_params": small_params, "paper_params": paper_params,
+        "cpu_small_params": small_params, "cpu_effnet_params": effnet_params,
+        "paper_params": paper_params,
         "cpu_small_hw": list(get_config("cpu-small").image_hw),
         "paper_hw": list(get_config("paper").image_hw),
         "device": f"cpu, 1 thread ({cpu_name()}), torch {torch.__version__}",

@@ -31,8 +31,9 @@ from expert.forecast import (
 )
 from expert.formulas import collision_horizon_frames, first_waypoint_distance_m, safety_distance_m
 from expert.hazards import SafetyBox, SignalHazards
+from expert.navigation import current_lane, navigation
 from expert.pid import PID
-from expert.route_view import RouteView, next_junction, target_point, to_ego, with_lead_in
+from expert.route_view import RouteView, to_ego, with_lead_in
 from expert.yield_ev import EmergencyYield, Plan
 from sim.actors import ActorTable
 from sim.collisions import static_id
@@ -63,9 +64,9 @@ class Expert:
                  ego: EgoConfig | None = None):
         self.map = world_map
         self.cfg = config or ExpertConfig()
-        self.ego_cfg = ego or EgoConfig()
+        self.fixed_ego = ego is not None  # else the world's ego config, from the first step
+        self._set_ego(ego or EgoConfig())
         self.dt = 1.0 / self.cfg.fps
-        self.steer_scale = self.cfg.carla_max_steer_rad / self.ego_cfg.max_steer_rad
         self.statics = StaticObstacles.of_props(world_map.props)
         self.reset(route)
 
@@ -85,9 +86,15 @@ class Expert:
         self.streak: dict[int, int] = {}  # actor id -> consecutive predicted collisions
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
+    def _set_ego(self, ego: EgoConfig) -> None:
+        self.ego_cfg = ego
+        self.steer_scale = self.cfg.carla_max_steer_rad / ego.max_steer_rad
+
     # ---- one step -------------------------------------------------------------------------
     def step(self, world) -> tuple[tuple[float, float, float], CoT]:
         """Control (throttle, steer, brake) and the CoT for the world's current state."""
+        if not self.fixed_ego and self.ego_cfg is not world.config.ego:
+            self._set_ego(world.config.ego)
         cfg, e = self.cfg, world.ego
         lt = self.map.lanes
         self.view.update(e.xy)
@@ -106,8 +113,8 @@ class Expert:
         others = slice(1, None)
         kinds = table.kind[others]
         vehicle = (kinds == ActorKind.VEHICLE) | (kinds == ActorKind.BICYCLE)
-        lane = world.ego_lane if world.ego_lane >= 0 else int(self.view.route.lanes[self.view.i])
-        limit_kmh = float(lt.speed_limit[lane]) * 3.6
+        nav = navigation(world, self.view, self.in_junction, cfg, half_len)
+        lane, limit_kmh = nav.lane, nav.speed_limit_kmh
         ahead = find_ahead(self.view, table.xy[others], table.heading[others],
                            table.speed[others], table.length[others], table.width[others],
                            vehicle, e.speed, half_len, self.ego_cfg.width_m / 2,
@@ -121,24 +128,22 @@ class Expert:
         else:
             decision = AheadDecision.SPEED_LIMIT
             self.previous_ahead = None
-        junction = world.ego_lane >= 0 and lt.junction[world.ego_lane] >= 0
-        junction_m, command = next_junction(self.view, self.in_junction,
-                                            cfg.command_lookahead_m, half_len, bool(junction))
         d_wpt = first_waypoint_distance_m(kmh, cfg)
         plan = self._plan(e.xy, e.heading, d_wpt)
         cot = CoT(
             light_hazard=light_hazard, light_state=light_state, stop_sign_hazard=sign_hazard,
             collision_hazard=False, collision_actor=CollisionActor.NONE, collision_actor_id=-1,
-            junction=bool(junction), junction_distance_m=junction_m, command=command,
+            junction=nav.junction, junction_distance_m=nav.junction_distance_m,
+            command=nav.command,
             ahead_exists=ahead is not None,
             ahead_decision=decision, final_decision=FinalDecision.SPEED_LIMIT,  # set below
-            path_class=plan[2], ego_speed_kmh=kmh, speed_limit_kmh=limit_kmh,
+            path_class=plan[1], ego_speed_kmh=kmh, speed_limit_kmh=limit_kmh,
             target_speed_kmh=0.0,
             ahead_distance_m=ahead.gap_m if ahead else math.inf,
             ahead_speed_kmh=ahead.speed_mps * 3.6 if ahead else 0.0,
             ahead_rel_speed_kmh=-ahead.closing_mps * 3.6 if ahead else 0.0,
             ahead_ttc_s=ahead.ttc_s if ahead else math.inf,
-            waypoints=plan[0], target_point=plan[1], **self._perception(table))
+            waypoints=plan[0], target_point=nav.target_point, **self._perception(table))
         # collision forecast with the speed the ego would drive without hazards
         _, free_kmh = decide(replace(cot, light_hazard=False, stop_sign_hazard=False), cfg)
         hit = self._forecast(world, table, accel, yaw_rate, free_kmh)
@@ -165,8 +170,7 @@ class Expert:
         if y.side == 0 and v is not self.route_view and v.i >= y.change_end:
             self._drive_on(self.route_view, self.route_clearance)
             v = self.view
-        lane = world.ego_lane if world.ego_lane >= 0 else int(v.route.lanes[v.i])
-        half_w = float(self.map.lanes.width[lane]) / 2
+        half_w = float(self.map.lanes.width[current_lane(world, v)]) / 2
         plans = y.proposals(table, v, half_w, half_len)
         if not plans:
             return
@@ -207,14 +211,13 @@ class Expert:
         return lanes[np.sort(first)]
 
     def _plan(self, xy: np.ndarray, heading: float, d_wpt: float
-              ) -> tuple[np.ndarray, np.ndarray, PathClass]:
-        """Planned waypoints (10, 2) and target point (2,) in the ego frame, and the path class
-        of the stretch they cover."""
+              ) -> tuple[np.ndarray, PathClass]:
+        """Planned waypoints (10, 2) in the ego frame and the path class of the stretch they
+        cover."""
         cfg, v = self.cfg, self.view
         s0 = v.progress_m + d_wpt
         s = s0 + cfg.waypoint_spacing_m * np.arange(cfg.n_waypoints)
         wpts = to_ego(v.points_at(s), xy, heading)
-        target = target_point(v, xy, heading, cfg.target_point_m)
         opts = v.route.options[v.span(d_wpt + cfg.n_waypoints * cfg.waypoint_spacing_m)]
         if ((opts == RoadOption.CHANGELANELEFT) | (opts == RoadOption.CHANGELANERIGHT)).any():
             path = PathClass.LANE_CHANGE
@@ -222,7 +225,7 @@ class Expert:
             path = PathClass.TURN
         else:
             path = PathClass.STRAIGHT
-        return wpts, target, path
+        return wpts, path
 
     def _motion(self, table: ActorTable) -> tuple[np.ndarray, np.ndarray]:
         """Acceleration (N,) m/s^2 and yaw rate (N,) rad/s of every actor, from its change

@@ -3,7 +3,8 @@
 - a name of scenarios.runner.DRIVERS ("expert", "idm", "follower");
 - "file:AGENT.py": a leaderboard-style agent file (scenarios.agent_api; the agent config path
   is passed to its setup);
-- "module:Class": a Driver class or a leaderboard-style agent class;
+- "module:Class": a Driver class or a leaderboard-style agent class (a Driver class with a
+  `from_config(path)` classmethod is built by it when an agent config is given);
 - "ckpt:PATH": the trained model (agent.driver:CheckpointDriver(PATH), imported by name only
   then, so this package never imports `agent`).
 """
@@ -62,6 +63,8 @@ def make_eval_driver(agent: str, agent_config: str = "") -> Driver:
         raise DriverSpecError(f"--agent {agent!r}: {e}") from None
     if is_agent_class(cls):
         return AgentDriver(cls, agent_config, agent)
+    if agent_config and callable(getattr(cls, "from_config", None)):
+        return cls.from_config(agent_config)  # a driver class that takes a config file
     return make_driver(target)
 
 

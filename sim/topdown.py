@@ -21,7 +21,7 @@ BGR = {
     "yellow": (40, 200, 230), "building": (120, 130, 160), "tree": (40, 120, 40),
     "pole": (60, 60, 60), "parked": (140, 120, 110), "vehicle": (200, 120, 40),
     "ego": (40, 60, 230), "pedestrian": (40, 220, 240), "bicycle": (200, 60, 200),
-    "route": (255, 200, 0), "stop": (30, 30, 200),
+    "route": (255, 200, 0), "stop": (30, 30, 200), "static": (60, 140, 230),  # scenario props
 }
 LIGHT_BGR = {LightState.GREEN: (60, 200, 60), LightState.YELLOW: (30, 210, 240),
              LightState.RED: (40, 40, 230), LightState.NONE: (80, 80, 80)}

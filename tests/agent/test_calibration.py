@@ -9,7 +9,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from agent.calibration import best_threshold, calibrate, load_thresholds, save_calibration
-from agent.decision import BINARY_NAMES
+from agent.decision import BINARY_NAMES, CLASS_CUTS
 from agent.model import DriveCoTAgent
 from tests.agent.helpers import SyntheticDataset, tiny_config
 
@@ -30,8 +30,8 @@ def test_best_threshold_separates_shifted_scores():
 def test_calibrate_a_model_and_round_trip(tmp_path):
     model = DriveCoTAgent(tiny_config())
     cal = calibrate(model, DataLoader(SyntheticDataset(12), batch_size=4), torch.device("cpu"))
-    assert set(cal["thresholds"]) == set(BINARY_NAMES) and cal["samples"] == 12
-    for n in BINARY_NAMES:
+    assert set(cal["thresholds"]) == {*BINARY_NAMES, *CLASS_CUTS} and cal["samples"] == 12
+    for n in cal["thresholds"]:
         if cal["positives"][n]:
             assert cal["f1"][n] >= cal["f1_argmax"][n]  # 0 is a candidate: never worse
     save_calibration(tmp_path, cal)

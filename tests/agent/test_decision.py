@@ -70,16 +70,16 @@ def test_the_ahead_decision_decides_even_where_the_existence_head_misses_it():
     assert cot.ahead_exists and cot.final_decision == FinalDecision.SPEED_LIMIT
 
 
-def test_a_collision_hazard_needs_an_actor_and_takes_the_likeliest_one():
-    out = _outputs(collision_hazard=1)  # the actor head says none
+def test_a_collision_hazard_brakes_and_names_the_likeliest_actor():
+    out = _outputs(collision_hazard=1)  # the actor head says none: its likeliest actor
+    out["collision_actor"] = torch.tensor([[5.0, 0.0, 1.0, 0.0, 0.0]])
     cot = predicted_cots(out, _inputs())[0]
-    assert not cot.collision_hazard and cot.final_decision == FinalDecision.SPEED_LIMIT
-    out["collision_actor"] = torch.tensor([[0.0, 5.0, 0, 0, 0]])
-    cot = predicted_cots(out, _inputs())[0]
-    assert cot.collision_hazard and cot.collision_actor == 1
+    assert cot.collision_hazard and cot.collision_actor == 2
     assert cot.final_decision == FinalDecision.BRAKE
     out["collision_hazard"] = torch.tensor([[5.0, 0.0]])  # an actor without the hazard
-    assert not predicted_cots(out, _inputs())[0].collision_hazard
+    out["collision_actor"] = torch.tensor([[0.0, 5.0, 0.0, 0.0, 0.0]])
+    cot = predicted_cots(out, _inputs())[0]
+    assert not cot.collision_hazard and cot.collision_actor == 0
 
 
 def test_calibrated_thresholds_move_a_binary_head():
@@ -120,3 +120,14 @@ def test_prior_correction_undoes_the_focal_alpha_weighting():
     assert predict_class(logits, thr["light_hazard"]).tolist() == [0, 1, 0]
     multi = torch.tensor([[0.0, 2.0, 1.0], [0.0, 4.0, 1.0]])
     assert predict_class(multi, 2.94).tolist() == [1, 1]  # multi-class heads are unweighted
+
+
+def test_a_calibrated_brake_cut_of_the_ahead_decision():
+    out = _outputs(ahead_exists=1)
+    out["ahead_decision"] = torch.tensor([[2.0, 1.0, 0.0, 0.0, 1.5]])  # brake 0.5 short
+    assert predicted_cots(out, _inputs())[0].final_decision == FinalDecision.SPEED_LIMIT
+    cot = predicted_cots(out, _inputs(), {"ahead_decision.brake": -0.6})[0]
+    assert cot.ahead_decision == AheadDecision.BRAKE and cot.final_decision == FinalDecision.BRAKE
+    out["ahead_decision"] = torch.tensor([[1.0, 2.0, 0.0, 0.0, 3.0]])  # brake by 1.0
+    cot = predicted_cots(out, _inputs(), {"ahead_decision.brake": 1.5})[0]
+    assert cot.ahead_decision == AheadDecision.FOLLOW_AHEAD  # not enough: the next best

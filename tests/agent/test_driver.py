@@ -72,6 +72,10 @@ def test_direct_variant_targets(tmp_path):
     assert direct_target_kmh(FinalDecision.BRAKE, 50, 30, cfg) == 0.0
     assert direct_target_kmh(FinalDecision.SPEED_LIMIT, 50, 30, cfg) == 50
     assert direct_target_kmh(FinalDecision.CAUTIOUS_TURN, 50, 30, cfg) == cfg.cautious_turn_kmh
+    assert direct_target_kmh(FinalDecision.FOLLOW_AHEAD, 50, 30, cfg) == 30
+    # following from rest must start: at least the near-static approach speed
+    assert direct_target_kmh(FinalDecision.FOLLOW_AHEAD, 50, 0, cfg) == \
+        cfg.ahead.near_static_target_kmh
 
 
 def test_bad_inference_rate_is_rejected():

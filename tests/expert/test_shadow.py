@@ -51,7 +51,7 @@ def _drive(driver, ticks=60, seed=0):
 
 def test_the_driver_drives_and_the_expert_labels_with_its_own_state():
     shadow = ShadowExpert(Coast(), beta=0.0)
-    world, route, out = _drive(shadow)
+    _, route, out = _drive(shadow)
     assert all(c == (0.0, 0.0, 0.0) and not drove for c, _, drove in out)
     assert all(cot is not None for _, cot, _ in out) and shadow.driver.resets == 1
     # the labels are those of an expert that stepped every tick on the same states
@@ -93,7 +93,7 @@ def test_agreement_counts_a_lying_head_as_false_positives():
 
 
 def test_bad_settings_are_refused():
-    with pytest.raises(ValueError, match="beta 1.5"):
+    with pytest.raises(ValueError, match=r"beta 1\.5"):
         ShadowExpert(Coast(), beta=1.5)
     with pytest.raises(ValueError, match="label 'x'"):
         ShadowExpert(Coast(), label="x")
