@@ -18,11 +18,12 @@ from itertools import pairwise
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from agent.config import AgentConfig
-from agent.efficientnet import EfficientNetLite0, pretrained
+from agent.efficientnet import EfficientNetLite0, block_specs, pretrained
 
 BACKBONES: dict[str, Callable[[AgentConfig], nn.Module]] = {}
 
@@ -138,12 +139,18 @@ class FrozenTrunk(nn.Module):
     always in eval mode (its ImageNet statistics). It runs as a copy with every batch norm
     folded into its conv, in channels-last layout (about 2x faster on a CPU than the plain
     network, within float32 rounding of it); the copy is not part of the state dict and is
-    rebuilt after a state dict is loaded."""
+    rebuilt after a state dict is loaded.
 
-    def __init__(self, net: EfficientNetLite0, blocks: int):
+    fine: the index of a stride-16 block whose output is kept too, folded 2x2 into channels
+    (space to depth) and put before the last block's channels: one (N, 4 C_fine + C_k, H/32,
+    W/32) map with the finer detail of small things (lights, signs, people far away) at the
+    same grid; None: the last block's output only."""
+
+    def __init__(self, net: EfficientNetLite0, blocks: int, fine: int | None = None):
         super().__init__()
         self.net = net
         self.blocks = blocks
+        self.fine = fine
         self._fast: list[EfficientNetLite0] = []  # a list: not a registered submodule
         for p in self.parameters():
             p.requires_grad_(False)
@@ -166,32 +173,47 @@ class FrozenTrunk(nn.Module):
         return self._fast[0]
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        """frames float (N, 3, H, W) in [0, 1] -> (N, C_k, H/32, W/32) (C_k: the channels of
-        the last frozen block), contiguous."""
+        """frames float (N, 3, H, W) in [0, 1] -> (N, C, H/32, W/32), contiguous (C: the
+        channels of the last frozen block, plus 4x the fine block's)."""
         with torch.no_grad():
             x = frames.contiguous(memory_format=torch.channels_last)
-            return self._fused().features(x, slice(0, self.blocks)).contiguous()
+            net = self._fused()
+            if self.fine is None:
+                return net.features(x, slice(0, self.blocks)).contiguous()
+            fine = net.features(x, slice(0, self.fine + 1))
+            x = fine
+            for b in net._blocks[self.fine + 1: self.blocks]:
+                x = b(x)
+            h, w = x.shape[-2:]  # the fine map padded to 2h x 2w, then 2x2 into channels
+            fine = F.pad(fine, (0, 2 * w - fine.shape[-1], 0, 2 * h - fine.shape[-2]))
+            return torch.cat([F.pixel_unshuffle(fine, 2), x], dim=1).contiguous()
+
+
+FINE_BLOCK = 10  # EfficientNet-Lite0's last stride-16 block (112 channels)
 
 
 class PretrainedVideoNet(nn.Module):
     """A per-frame ImageNet EfficientNet-Lite0 trunk (frozen but for its last
     `trainable_blocks` blocks, which are fine-tuned) and a temporal fusion: the T frames'
-    320-channel maps concatenated and mixed by a 1x1 conv (+ BN + ReLU) to `out_channels`.
+    320-channel maps (with `multiscale`, the stride-16 block's 112 channels folded in too:
+    FrozenTrunk) concatenated and mixed by a 1x1 conv (+ BN + ReLU) to `out_channels`.
     Its classifier (`_conv_head`, `_fc`) is not used."""
 
     def __init__(self, cfg: AgentConfig):
         super().__init__()
         if not 0 <= cfg.trainable_blocks <= 16:
             raise ValueError(f"trainable_blocks must be in 0..16, got {cfg.trainable_blocks}")
+        if cfg.multiscale and cfg.trainable_blocks:
+            raise ValueError("multiscale features need a frozen trunk (trainable_blocks 0)")
         net = pretrained(cfg.pretrained_path) if cfg.pretrained else EfficientNetLite0()
         k = 16 - cfg.trainable_blocks
         self.tail = nn.Sequential(*net._blocks[k:])
         net._conv_head = net._bn1 = net._fc = None  # not used: not in the state dict
         net._blocks = net._blocks[:k]
-        self.trunk = FrozenTrunk(net, k)
-        self.trunk_channels = 320 if k == 16 else net._blocks[-1]._bn2.num_features
+        self.trunk = FrozenTrunk(net, k, FINE_BLOCK if cfg.multiscale else None)
+        channels = 320 + (4 * block_specs()[FINE_BLOCK][1] if cfg.multiscale else 0)
         self.out_channels = cfg.backbone_widths[0] if cfg.backbone_widths else 256
-        self.fuse = _conv(cfg.n_frames * 320, self.out_channels, k=1)
+        self.fuse = _conv(cfg.n_frames * channels, self.out_channels, k=1)
 
     def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
         """frames float (N, 3, H, W) in [0, 1] -> trunk features (N, C_k, H/32, W/32)."""

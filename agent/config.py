@@ -22,7 +22,8 @@ class AgentConfig:
     backbone `backbone` (registry name, `backbone_widths` are its stage widths where it has
     any; `pretrained`: start from pretrained weights, from `pretrained_path` (a local file)
     or the weights a package ships; `trainable_blocks`: for a backbone with a frozen trunk,
-    how many of its last blocks are fine-tuned), a 1x1 conv to
+    how many of its last blocks are fine-tuned; `multiscale`: its stride-16 features too), a
+    1x1 conv to
     `d_model` and adaptive average pooling to `pool_hw`; the tokens of all views pass an
     encoder of `enc_layers` and a decoder of `dec_layers` (`n_heads` heads, `ffn_dim` wide,
     `dropout`) with learnable task queries (`collision_queries` of them for collision). A GRU
@@ -53,6 +54,7 @@ class AgentConfig:
     pretrained: bool = False
     pretrained_path: str | None = None
     trainable_blocks: int = 0
+    multiscale: bool = False
     dropout: float = 0.1
     n_views: int = 6
     views: tuple[str, ...] = ()

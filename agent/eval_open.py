@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -12,33 +13,36 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader
 
+from agent.calibration import load_thresholds
 from agent.checkpoint import load_model, run_and_weights
-from agent.data import clip_loader, open_split
-from agent.decision import DECISION_INPUTS, final_decisions, predict_class
+from agent.data import clip_loader, open_clips
+from agent.decision import DECISION_INPUTS, final_decisions, predicted_classes, prior_thresholds
+from agent.features import FeatureClips
 from agent.metrics import DECISION_NAMES, PATH_NAMES, open_loop_table
 from agent.model import model_inputs
 
 
 def collect(model: nn.Module, loader: DataLoader, device: torch.device,
-            prior_correction: bool = False) -> dict[str, np.ndarray]:
+            thresholds: Mapping[str, float] | None = None) -> dict[str, np.ndarray]:
     """Predictions and labels over a loader: final_pred / final_gt (N,), pred_wp / gt_wp
     (N, L, 2), path_class (N,), and "pred:<aspect>" / "gt:<aspect>" (N,) for every CoT class
-    head of the model. Classes by `agent.decision.predict_class`: plain argmax, or with the
-    focal-alpha prior correction of the binary heads when `prior_correction`."""
-    alpha = model.cfg.focal_alpha if prior_correction else None
+    head of the model. Classes as the driver predicts them (`agent.decision.
+    predicted_classes`): the argmax, or the binary heads' `thresholds` (a calibration or the
+    focal-alpha prior correction)."""
     parts: dict[str, list[np.ndarray]] = {}
     model.eval()
     with torch.inference_mode():
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             out = model(*model_inputs(batch))
-            final, _ = final_decisions(out, {k: batch[k] for k in DECISION_INPUTS}, alpha)
+            final, _ = final_decisions(out, {k: batch[k] for k in DECISION_INPUTS}, thresholds)
+            classes = predicted_classes(out, thresholds)
             rows = {"final_pred": final, "final_gt": batch["final_decision"],
                     "pred_wp": out["waypoints"], "gt_wp": batch["waypoints"],
                     "path_class": batch["path_class"]}
             for name in model.class_heads:
                 if name != "final_decision":
-                    rows[f"pred:{name}"] = predict_class(out[name], alpha)
+                    rows[f"pred:{name}"] = classes[name]
                     rows[f"gt:{name}"] = batch[name]
             for k, v in rows.items():
                 parts.setdefault(k, []).append(v.float().cpu().numpy() if torch.is_tensor(v)
@@ -47,9 +51,9 @@ def collect(model: nn.Module, loader: DataLoader, device: torch.device,
 
 
 def evaluate(model: nn.Module, loader: DataLoader, device: torch.device,
-             prior_correction: bool = False) -> dict:
+             thresholds: Mapping[str, float] | None = None) -> dict:
     """`agent.metrics.open_loop_table` of the model's predictions over the loader."""
-    c = collect(model, loader, device, prior_correction)
+    c = collect(model, loader, device, thresholds)
     aspects = [k.split(":", 1)[1] for k in c if k.startswith("pred:")]
     return open_loop_table(c["final_pred"], c["final_gt"], c["pred_wp"], c["gt_wp"],
                            c["path_class"], {a: c[f"pred:{a}"] for a in aspects},
@@ -118,18 +122,24 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--prior-correction", action="store_true",
                     help="undo the focal alpha weighting of the binary heads before argmax")
+    ap.add_argument("--no-calibration", action="store_true",
+                    help="argmax, not the run's calibration.json thresholds")
     args = ap.parse_args(argv)
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     tables: dict[str, dict] = {}
     for ckpt in [args.ckpt, *args.compare]:
         model = load_model(ckpt, device).to(device)
-        batches = clip_loader(open_split(args.data, args.split, model.cfg.n_frames,
-                                         model.cfg.image_hw, cameras=model.cfg.views),
-                              batch_size=args.batch_size, num_workers=args.workers)
+        clips = open_clips([args.data], args.split, model.cfg)
+        frozen = hasattr(model.backbone, "frame_features")  # trunk features, cached
+        batches = clip_loader(FeatureClips(clips, model) if frozen else clips[0],
+                              batch_size=args.batch_size, num_workers=0 if frozen else
+                              args.workers)
         run, _ = run_and_weights(ckpt)
         name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"
-        tables[name] = evaluate(model, batches, device, args.prior_correction) | {
-            "ckpt": str(ckpt)}
+        thresholds = (prior_thresholds(model.cfg.focal_alpha) if args.prior_correction
+                      else None if args.no_calibration else load_thresholds(run))
+        tables[name] = evaluate(model, batches, device, thresholds) | {
+            "ckpt": str(ckpt), "thresholds": thresholds}
         print(json.dumps(tables[name] | {"split": args.split}))
     md = markdown(tables, args.split)
     print(md)

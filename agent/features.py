@@ -44,6 +44,8 @@ def cache_path(clips: ClipDataset, model: torch.nn.Module) -> Path:
     key = {"shards": [s["sha256"] for s in manifest["shards"] if s in clips.shards],
            "cameras": list(clips.cameras), "hw": list(clips.hw),
            "image_hw": list(model.cfg.image_hw), "trunk": trunk_digest(model)}
+    if model.backbone.trunk.fine is not None:  # what the trunk outputs, besides its weights
+        key["fine"] = model.backbone.trunk.fine
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     return clips.root / CACHE_DIR / f"features-{digest}.npy"
 

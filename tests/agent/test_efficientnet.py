@@ -82,3 +82,24 @@ def test_features_and_images_give_the_same_outputs():
         b = model(feats.view(2, 3, 3, *feats.shape[1:]).half(), *inputs)
     assert torch.allclose(a["waypoints"], b["waypoints"], atol=1e-2)
     assert torch.allclose(a["light_hazard"], b["light_hazard"], atol=1e-2)
+
+
+def test_multiscale_features_fold_the_stride_16_block_in():
+    cfg = get_config("cpu-effnet", pretrained=False, multiscale=True)
+    model = DriveCoTAgent(cfg).eval()
+    frames = torch.randint(0, 256, (2, 3, 128, 224), dtype=torch.uint8)
+    with torch.inference_mode():
+        f = model.frame_features(frames)
+        x = frames.float() / 255
+        fine = model.backbone.trunk.net.features(x, slice(0, 11))
+        last = model.backbone.trunk.net.features(x)
+    assert f.shape == (2, 4 * 112 + 320, 4, 7)
+    assert torch.allclose(f[:, 448:], last, atol=1e-3)
+    assert torch.allclose(f[:, :448], F.pixel_unshuffle(fine, 2), atol=1e-3)
+    clip = f[0].expand(1, 3, 3, *f.shape[1:])  # (B, V, T, C, h, w): one frame everywhere
+    with torch.inference_mode():
+        out = model(clip, torch.zeros(1), torch.tensor([4]), torch.zeros(1, 2))
+    assert out["waypoints"].shape == (1, 10, 2)
+    with pytest.raises(ValueError, match="multiscale features need a frozen trunk"):
+        DriveCoTAgent(get_config("cpu-effnet", pretrained=False, multiscale=True,
+                                 trainable_blocks=1))

@@ -3,6 +3,9 @@ served as clips that give the model the outputs its images give."""
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
+
 import numpy as np
 import torch
 
@@ -47,6 +50,9 @@ def test_feature_clips_match_the_model_on_images(tmp_path):
     other = _model()  # another trunk: another cache file
     torch.nn.init.normal_(other.backbone.trunk.net._conv_stem.weight)
     assert cache_path(clips, other) != path
+    multi = DriveCoTAgent(replace(model.cfg, multiscale=True))  # same weights, more output
+    multi.backbone.trunk.load_state_dict(model.backbone.trunk.state_dict())
+    assert cache_path(clips, multi) != path
 
 
 def test_clips_repeating_a_frame_at_speed_are_left_out(tmp_path):
@@ -59,3 +65,27 @@ def test_clips_repeating_a_frame_at_speed_are_left_out(tmp_path):
     assert join_clips([clips]) is clips
     assert len(FeatureClips([clips], _model(), only_ok=True, log=lambda s: None)) == ok.sum()
     assert len(join_clips([clips, clips])) == 2 * len(clips)
+
+
+def test_open_loop_eval_of_a_frozen_trunk_run_uses_its_features_and_calibration(tmp_path):
+    from agent.calibration import save_calibration
+    from agent.checkpoint import save_model
+    from agent.eval_open import main as eval_open
+
+    root = write_dataset(tmp_path / "ds", frames=4)
+    model = _model()
+    run = tmp_path / "run"
+    save_model(run, model, model.cfg, "best.pt")
+    save_calibration(run, {"thresholds": {"light_hazard": -50.0}})  # always a red light
+    out = tmp_path / "t.md"
+    eval_open(["--ckpt", str(run / "best.pt"), "--data", str(root), "--split", "test",
+               "--out", str(out)])
+    table = json.loads(out.with_suffix(".json").read_text())["run"]
+    assert table["thresholds"] == {"light_hazard": -50.0}
+    f1 = table["decision_f1"]  # everything brakes now: no other decision is ever right
+    assert f1["Brake"] is not None and all(v in (0.0, None) for k, v in f1.items()
+                                           if k != "Brake")
+    assert (root / "cache").is_dir()
+    eval_open(["--ckpt", str(run / "best.pt"), "--data", str(root), "--split", "test",
+               "--out", str(out), "--no-calibration"])
+    assert json.loads(out.with_suffix(".json").read_text())["run"]["thresholds"] is None
