@@ -4,7 +4,7 @@ stop-sign state, the creep net, waypoints, the expert's PIDs) at the agent's 4 H
 
 It measures what errors of the learned heads cost closed loop, without a model:
 
-    drivecot-eval --agent module:agent.corrupt:CorruptedExpertDriver --agent-config C.json
+    drivecot-eval --agent agent.corrupt:CorruptedExpertDriver --agent-config C.json
 
 C.json: {"fp": {"collision_hazard": 0.1}, "fn": {"light_hazard": 0.05}, "when": "rest",
 "seed": 0, "driver": {DriverConfig fields}}. Heads (`HEADS`): light_hazard, stop_sign_hazard,

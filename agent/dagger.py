@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="GenerateConfig JSON (its camera rig must be the training data's)")
     ap.add_argument("--limit", type=int, default=None, help="scenarios per round")
     ap.add_argument("--epochs", type=int, default=3)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an AgentConfig override for the fine-tunes (drivecot-train --set)")
     ap.add_argument("--lr", type=float, default=1e-4)
     ap.add_argument("--batch-size", type=int, default=32)
     ap.add_argument("--eval-routes", default="eval")
@@ -112,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             train.main(["--data", *map(str, [*datas, data]), "--config",
                         str(run / "config.json"), "--init", str(run / BEST_FILE), "--out",
                         str(nxt), "--epochs", str(a.epochs), "--lr", str(a.lr),
-                        "--batch-size", str(a.batch_size), "--workers", "0"])
+                        "--batch-size", str(a.batch_size), "--workers", "0",
+                        *(x for kv in a.set for x in ("--set", kv))])
         datas.append(data)
         run = nxt
         if k not in done:

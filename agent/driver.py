@@ -44,6 +44,7 @@ from sim.map import Map
 from sim.route import Route
 from sim.sensors.camera import CameraSpec, rig
 from sim.sensors.suite import SensorSuite
+from sim.types import LightState
 
 FRAME_GAP_TICKS = 10  # 2 Hz frames at 20 Hz
 
@@ -62,7 +63,8 @@ class DriverConfig:
     are ignored for the next `stop_clear_m` of travel (a clip cannot show that it stopped).
 
     The creep safety net (`creep`, as TransFuser++'s): after `creep_after_s` at rest with no
-    hazard the driver trusts (a red light it predicts; a stop sign not yet cleared), it drives
+    hazard the driver trusts (a light hazard whose light its light-state head sees red or
+    yellow; a stop sign not yet cleared), it drives
     at `creep_kmh` for `creep_s`, unless its predicted ahead vehicle is within `creep_clear_m`.
     """
 
@@ -173,7 +175,8 @@ class CoTDriver:
         if not c.creep or cot is None:
             return target_kmh
         self.rest_ticks = self.rest_ticks + 1 if speed_mps < c.full_stop_mps else 0
-        trusted = cot.light_hazard or cot.stop_sign_hazard
+        red = cot.light_state in (LightState.RED, LightState.YELLOW)  # both light heads agree
+        trusted = (cot.light_hazard and red) or cot.stop_sign_hazard
         blocked = cot.ahead_exists and cot.ahead_distance_m < c.creep_clear_m
         if trusted or blocked:
             self.creep_ticks = 0

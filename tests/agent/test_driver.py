@@ -160,7 +160,8 @@ def test_a_stop_sign_is_cleared_by_a_full_stop(tmp_path):
 def test_creep_after_a_long_untrusted_stop_and_never_at_a_red_light(tmp_path):
     for config, cot, creeps in ((DriverConfig(), _cot(collision_hazard=True), True),
                                 (DriverConfig(creep=False), _cot(collision_hazard=True), False),
-                                (DriverConfig(), _cot(light_hazard=True), False),
+                                (DriverConfig(), _cot(light_hazard=True, light_state=3), False),
+                                (DriverConfig(), _cot(light_hazard=True), True),  # no red seen
                                 (DriverConfig(), _cot(ahead_exists=True, ahead_distance_m=3.0,
                                                       ahead_decision=4), False)):
         d = CheckpointDriver(_run(tmp_path / str(len(list(tmp_path.iterdir())))), config)

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# The default agent's CPU recipe (agent/weights/default/MODEL_CARD.md), command by command.
+# About an hour on 2 cores; every step resumes when run again (generation skips finished
+# scenarios, training resumes its run folder, evaluation and DAgger skip what is complete).
+# OUT (default: recipe_out) holds routes, datasets, runs and evaluations.
+set -euo pipefail
+OUT=${OUT:-recipe_out}
+HERE=$(cd "$(dirname "$0")" && pwd)
+mkdir -p "$OUT"
+
+# 1. Fresh training routes (never the built-in eval set).
+for seed in 101 102 103; do
+  drivecot-routes generate --n 40 --seed $seed --split train --out "$OUT/train$seed.xml"
+done
+
+# 2. Expert data: standing starts (the ego at rest, its lead-in recorded) and moving starts.
+drivecot-generate --routes "$OUT/train101.xml" --out "$OUT/data/standing" --workers 2 \
+    --config "$HERE/standing_starts.json"
+drivecot-generate --routes "$OUT/train102.xml" --out "$OUT/data/moving" --workers 2 \
+    --config "$HERE/moving_starts.json"
+
+# 3. The agent on a frozen ImageNet EfficientNet-Lite0 trunk (its features are computed once
+#    per frame into DATA/cache/), 8 epochs; writes best.pt and calibration.json.
+drivecot-train --data "$OUT/data/standing" "$OUT/data/moving" --config cpu-effnet \
+    --out "$OUT/runs/base" --epochs 8 --batch-size 32 --lr 3e-4 --workers 0
+
+# 4. One DAgger round: the agent drives fresh routes, the expert in shadow labels every sample
+#    and drives 30 % of the 2-4 s segments; fine-tune on all three datasets; closed-loop eval.
+drivecot-dagger --init "$OUT/runs/base" --data "$OUT/data/standing" "$OUT/data/moving" \
+    --routes "$OUT/train103.xml" --out "$OUT/dagger" --rounds 1 --beta 0.3 \
+    --gen-config "$HERE/on_policy.json" --epochs 4
+
+# 5. Closed loop on the built-in eval set over 3 world seeds.
+drivecot-eval --agent "ckpt:$OUT/dagger/round1/run/best.pt" --routes eval --repetitions 3 \
+    --workers 2 --out "$OUT/eval_x3"
