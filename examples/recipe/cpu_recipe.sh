@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The default agent's CPU recipe (agent/weights/default/MODEL_CARD.md), command by command.
-# About an hour on 2 cores; every step resumes when run again (generation skips finished
+# About 1.5 hours on 2 cores; every step resumes when run again (generation skips finished
 # scenarios, training resumes its run folder, evaluation and DAgger skip what is complete).
 # OUT (default: recipe_out) holds routes, datasets, runs and evaluations.
 set -euo pipefail
@@ -9,7 +9,7 @@ HERE=$(cd "$(dirname "$0")" && pwd)
 mkdir -p "$OUT"
 
 # 1. Fresh training routes (never the built-in eval set).
-for seed in 101 102 103; do
+for seed in 101 102 103 104; do
   drivecot-routes generate --n 40 --seed $seed --split train --out "$OUT/train$seed.xml"
 done
 
@@ -24,12 +24,18 @@ drivecot-generate --routes "$OUT/train102.xml" --out "$OUT/data/moving" --worker
 drivecot-train --data "$OUT/data/standing" "$OUT/data/moving" --config cpu-effnet \
     --out "$OUT/runs/base" --epochs 8 --batch-size 32 --lr 3e-4 --workers 0
 
-# 4. One DAgger round: the agent drives fresh routes, the expert in shadow labels every sample
-#    and drives 30 % of the 2-4 s segments; fine-tune on all three datasets; closed-loop eval.
+# 4. Two DAgger rounds, each on fresh routes: the agent drives, the expert in shadow labels
+#    every sample and drives a beta share of the 2-4 s segments (round 1: 0.3, round 2: 0.15);
+#    each round fine-tunes on every dataset so far and evaluates closed loop (rounds.md).
+#    Round 2 weighs the waypoint loss 1.0 (not 0.1): with 0.1 the waypoints stayed straight
+#    where the route pulls out of a parking spot (ParkingExit), even on training samples.
 drivecot-dagger --init "$OUT/runs/base" --data "$OUT/data/standing" "$OUT/data/moving" \
     --routes "$OUT/train103.xml" --out "$OUT/dagger" --rounds 1 --beta 0.3 \
     --gen-config "$HERE/on_policy.json" --epochs 4
+drivecot-dagger --init "$OUT/runs/base" --data "$OUT/data/standing" "$OUT/data/moving" \
+    --routes "$OUT/train104.xml" --out "$OUT/dagger" --rounds 2 --beta 0.3 \
+    --gen-config "$HERE/on_policy.json" --epochs 3 --set waypoint_weight=1.0
 
 # 5. Closed loop on the built-in eval set over 3 world seeds.
-drivecot-eval --agent "ckpt:$OUT/dagger/round1/run/best.pt" --routes eval --repetitions 3 \
+drivecot-eval --agent "ckpt:$OUT/dagger/round2/run/best.pt" --routes eval --repetitions 3 \
     --workers 2 --out "$OUT/eval_x3"

@@ -171,3 +171,18 @@ def test_creep_after_a_long_untrusted_stop_and_never_at_a_red_light(tmp_path):
         targets = [d._creep_kmh(0.0, 0.0) for _ in range(wait + 5)]
         assert targets[: wait - 1] == [0.0] * (wait - 1)
         assert (targets[-1] == config.creep_kmh) is creeps
+
+
+def test_the_shipped_default_agent_loads_and_drives():
+    """`ckpt:default`: the recipe's checkpoint, its config, dataset info and calibration,
+    shipped in the package (agent/weights/default, MODEL_CARD.md says how it was made)."""
+    from agent.checkpoint import DEFAULT_RUN
+    from scenarios.driver_spec import make_eval_driver
+
+    assert (DEFAULT_RUN / "MODEL_CARD.md").is_file()
+    assert (DEFAULT_RUN / BEST_FILE).stat().st_size <= 20 * 2**20
+    d = make_eval_driver("ckpt:default")
+    assert d.run == DEFAULT_RUN and d.thresholds and d.mcfg.backbone == "effnet_lite0"
+    controls = np.array(_drive(d, 12))
+    assert controls.shape == (12, 3) and np.all(np.abs(controls) <= 1)
+    assert d.last_cot is not None
