@@ -27,9 +27,9 @@ from agent.model import model_inputs
 CALIBRATION_FILE = "calibration.json"
 
 
-def best_threshold(score: np.ndarray, truth: np.ndarray, gate: np.ndarray | None = None,
-                   max_candidates: int = 2000) -> tuple[float, float]:
-    """(threshold, F1) maximising the F1 of `score > threshold` (& `gate`) against the bool
+def best_threshold(score: np.ndarray, truth: np.ndarray, max_candidates: int = 2000
+                   ) -> tuple[float, float]:
+    """(threshold, F1) maximising the F1 of `score > threshold` against the bool
     `truth` (N,). Candidates: 0.0 (the argmax) and the midpoints of the sorted distinct scores
     (thinned to `max_candidates` quantiles); ties go to the threshold closest to 0; (0.0, nan)
     when the split has no positive."""
@@ -40,8 +40,6 @@ def best_threshold(score: np.ndarray, truth: np.ndarray, gate: np.ndarray | None
         u = np.quantile(u, np.linspace(0.0, 1.0, max_candidates))
     cands = np.concatenate([[0.0], (u[1:] + u[:-1]) / 2])
     pred = score[None, :] > cands[:, None]
-    if gate is not None:
-        pred &= gate[None, :]
     f1 = 2 * (pred & truth).sum(1) / np.maximum(pred.sum(1) + truth.sum(), 1)
     best = np.flatnonzero(f1 == f1.max())
     k = best[np.argmin(np.abs(cands[best]))]
@@ -95,8 +93,8 @@ def main(argv: list[str] | None = None) -> None:
     import sys
 
     from agent.checkpoint import load_model
-    from agent.data import clip_loader, open_clips
-    from agent.features import FeatureClips
+    from agent.data import clip_loader
+    from agent.features import model_split
 
     ap = argparse.ArgumentParser(prog="python -m agent.calibration", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -106,9 +104,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batch-size", type=int, default=32)
     a = ap.parse_args(argv)
     model = load_model(a.run / "best.pt")
-    clips = open_clips(a.data, a.split, model.cfg)
-    data = (FeatureClips(clips, model) if hasattr(model.backbone, "frame_features")
-            else clips[0] if len(clips) == 1 else torch.utils.data.ConcatDataset(clips))
+    data = model_split(a.data, a.split, model)
     cal = calibrate(model, clip_loader(data, batch_size=a.batch_size), torch.device("cpu"))
     save_calibration(a.run, cal)
     print(json.dumps(cal), file=sys.stderr)

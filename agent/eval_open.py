@@ -15,9 +15,9 @@ from torch.utils.data import DataLoader
 
 from agent.calibration import load_thresholds
 from agent.checkpoint import load_model, run_and_weights
-from agent.data import clip_loader, open_clips
+from agent.data import clip_loader
 from agent.decision import DECISION_INPUTS, final_decisions, predicted_classes, prior_thresholds
-from agent.features import FeatureClips
+from agent.features import FeatureClips, model_split
 from agent.metrics import DECISION_NAMES, PATH_NAMES, open_loop_table
 from agent.model import model_inputs
 
@@ -129,11 +129,9 @@ def main(argv: list[str] | None = None) -> None:
     tables: dict[str, dict] = {}
     for ckpt in [args.ckpt, *args.compare]:
         model = load_model(ckpt, device).to(device)
-        clips = open_clips([args.data], args.split, model.cfg)
-        frozen = hasattr(model.backbone, "frame_features")  # trunk features, cached
-        batches = clip_loader(FeatureClips(clips, model) if frozen else clips[0],
-                              batch_size=args.batch_size, num_workers=0 if frozen else
-                              args.workers)
+        data = model_split([args.data], args.split, model)
+        batches = clip_loader(data, batch_size=args.batch_size, num_workers=0 if isinstance(
+            data, FeatureClips) else args.workers)  # cached trunk features: in memory
         run, _ = run_and_weights(ckpt)
         name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"
         thresholds = (prior_thresholds(model.cfg.focal_alpha) if args.prior_correction

@@ -117,11 +117,6 @@ class FeatureClips(Dataset):
     def __len__(self) -> int:
         return len(self.items)
 
-    def label(self, name: str) -> np.ndarray:
-        """(items,) or (items, ...) values of one label field."""
-        return np.concatenate([c.labels[name][self.items[self.items[:, 0] == k, 1]]
-                               for k, c in enumerate(self.parts)])
-
     def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
         idx = np.asarray(indices, np.int64)
         feats, labels = [], {n: [] for n in self.parts[0].labels}
@@ -142,4 +137,17 @@ class FeatureClips(Dataset):
         return batch
 
 
-__all__ = ["FeatureClips", "cache_path", "clip_ok", "compute_features", "trunk_digest"]
+def model_split(data: Sequence[Path], split: str, model: torch.nn.Module, only_ok: bool = False,
+                preload: bool = False, log: Callable[[str], None] | None = None) -> Dataset:
+    """The split of the dataset folders `data` as `model` takes it: clips of trunk features
+    (`FeatureClips`) for a frozen-trunk backbone, else image clips (agent.data.join_clips;
+    `preload` decodes every frame once); `only_ok` as `FeatureClips`."""
+    from agent.data import join_clips, open_clips
+
+    frozen = hasattr(model.backbone, "frame_features")
+    clips = open_clips(data, split, model.cfg, preload and not frozen)
+    return FeatureClips(clips, model, only_ok, log) if frozen else join_clips(clips, only_ok)
+
+
+__all__ = ["FeatureClips", "cache_path", "clip_ok", "compute_features", "model_split",
+           "trunk_digest"]

@@ -38,9 +38,9 @@ from agent.checkpoint import (
     save_train_state,
 )
 from agent.config import AgentConfig, get_config
-from agent.data import clip_loader, join_clips, open_clips, write_dataset_info
+from agent.data import clip_loader, write_dataset_info
 from agent.eval_open import evaluate, macro_f1
-from agent.features import FeatureClips
+from agent.features import model_split
 from agent.losses import agent_loss
 from agent.model import DriveCoTAgent, model_inputs
 
@@ -192,14 +192,11 @@ def main(argv: list[str] | None = None) -> None:
     cfg = _config(args.config, args.set)
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     write_dataset_info(args.data, args.out)
-    trunk = DriveCoTAgent(cfg)  # frozen-trunk backbones: features once per frame
-    frozen = hasattr(trunk.backbone, "frame_features")
+    model = DriveCoTAgent(cfg)  # a frozen trunk computes the features of the splits
 
     def split(name: str, train_split: bool) -> Dataset:
-        clips = open_clips(args.data, name, cfg, args.preload and not frozen)
-        if frozen:
-            return FeatureClips(clips, trunk, only_ok=train_split, log=log)
-        return join_clips(clips, only_ok=train_split)
+        return model_split(args.data, name, model, only_ok=train_split, preload=args.preload,
+                           log=log)
 
     train_set = split("train", True)
     if args.static_video:

@@ -22,7 +22,6 @@ def test_best_threshold_separates_shifted_scores():
     assert 1.5 < thr < 2.5 and f1 > 0.95
     all_positive = 2 * truth.sum() / (len(truth) + truth.sum())  # the argmax: all called
     assert f1 > all_positive + 0.3
-    assert best_threshold(score, truth, np.zeros_like(truth))[1] == 0.0  # the gate shuts
     thr0, f1_0 = best_threshold(score, np.zeros_like(truth))
     assert thr0 == 0.0 and math.isnan(f1_0)  # no positive: the argmax, F1 undefined
 
