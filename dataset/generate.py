@@ -33,6 +33,7 @@ from dataset.backends import BACKENDS, run_all
 from dataset.config import GenerateConfig, parse_resolution
 from dataset.jobs import ScenarioJob, job_seed, plan_jobs, run_job
 from dataset.progress import Progress
+from dataset.record import LEFT_OUT
 from dataset.schema import SAMPLE_HZ, SCHEMA_VERSION, features, row_schema
 from dataset.shards import (
     INFO,
@@ -119,13 +120,14 @@ def _finish(out: Path, jobs: list[ScenarioJob], cfg: GenerateConfig, failures: l
     by_split = {s: [i for i in ids if splits[i] == s] for s in SPLIT_ORDER}
     schema = row_schema(cfg.cameras, cfg.lidar)
     manifest = pack(out, by_split, schema, cfg.shard_mb)
-    rows = [{**parts[i]["meta"], "split": splits[i]} for i in ids]
+    rows = [{"left_out_reason": "", **parts[i]["meta"], "split": splits[i]} for i in ids]
     table = pa.Table.from_pylist(rows, schema=pa.schema([
         ("scenario_id", pa.string()), ("episode_index", pa.int32()), ("type", pa.string()),
         ("name", pa.string()), ("route_id", pa.string()), ("route_set", pa.string()),
         ("town", pa.string()), ("map", pa.string()), ("map_seed", pa.int32()),
         ("weather", pa.string()), ("time_of_day", pa.string()), ("seed", pa.int64()),
-        ("frames", pa.int32()), ("split", pa.string()), ("termination", pa.string())]))
+        ("frames", pa.int32()), ("split", pa.string()), ("termination", pa.string()),
+        ("left_out_reason", pa.string())]))
     with atomic_write(out / SCENARIOS) as tmp:
         pq.write_table(table, tmp)
     report = split_report(counts, sizes, splits)
@@ -136,6 +138,9 @@ def _finish(out: Path, jobs: list[ScenarioJob], cfg: GenerateConfig, failures: l
             "features": features(schema), "splits": by_split,
             "total_rows": manifest["total_rows"], "total_scenarios": len(ids),
             "split_report": report, "failures": failures,
+            "scenarios_left_out": [{k: r[k] for k in ("scenario_id", "route_id", "type")}
+                                   | {"reason": r["left_out_reason"]}
+                                   for r in rows if r["termination"] == LEFT_OUT],
             "generator": {"config": cfg.to_dict(), "route_set": jobs[0].route_set if jobs
                           else ""}}
     write_json(out / INFO, info)

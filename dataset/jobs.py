@@ -29,6 +29,7 @@ from expert.driver import ExpertDriver
 from expert.shadow import ShadowExpert
 from scenarios.criteria import CriteriaConfig
 from scenarios.driver_spec import make_eval_driver
+from scenarios.metrics import LEFT_OUT_KEY
 from scenarios.registry import Scenario, make_scenario, route_arc
 from scenarios.route_file import RouteSpec, dense_route, scenarios_on_route
 from scenarios.runner import run_route
@@ -146,7 +147,7 @@ def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
     share = cfg.start_speed_share
     if cfg.start_speed_random:
         share *= float(np.random.default_rng([seed, 3]).uniform())
-    res = run_route(config, route, job_driver(cfg, seed), seed, [scenario],
+    res = run_route(config, route, job_driver(cfg, seed), seed, [scenario], route_id=str(spec.id),
                     max_s=cfg.trigger_timeout_s + cfg.record_s + 1.0, world=world, on_step=rec,
                     criteria_config=CriteriaConfig(infractions=False),
                     start_speed=share * limit_mps)
@@ -156,7 +157,9 @@ def run_job(job: ScenarioJob, cfg: GenerateConfig) -> JobResult:
             "route_set": job.route_set, "town": spec.town, "map": map_name,
             "map_seed": int(map_seed), "weather": weather_name(weather),
             "time_of_day": time_of_day(weather), "seed": seed, "frames": table.num_rows,
-            "termination": rec.status or res.termination}
+            "termination": rec.status or res.termination,
+            "left_out_reason": "; ".join(x["reason"] for x in
+                                         res.results.get(LEFT_OUT_KEY, []))}
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return JobResult(meta, table, class_counts(table), res.ticks * world.dt,
                      time.perf_counter() - t0, rss)

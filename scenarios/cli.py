@@ -1,7 +1,7 @@
 """`drivecot-routes`: inspect and generate route files.
 
     drivecot-routes inspect FILE                      one JSON object describing the file
-    drivecot-routes generate --n N --seed S --out FILE [--split train]
+    drivecot-routes generate --n N --seed S --out FILE [--split train] [--types T1,T2]
 
 Errors (a malformed file, a bad argument) print the message on stderr and exit with status 1.
 """
@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from scenarios.route_file import RouteSpec, read_routes, write_routes
-from scenarios.route_sets import SPLITS, generate_routes
+from scenarios.route_sets import SPLITS, generate_routes, scenario_types
 from sim.sensors.weather import time_of_day
 
 WEATHER_FIELDS = ("cloudiness", "precipitation", "precipitation_deposits", "wetness",
@@ -58,12 +58,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_gen.add_argument("--out", required=True, help="route file to write (.xml)")
     p_gen.add_argument("--split", default="train", choices=SPLITS,
                        help="which map seed pool (eval shares none with the others)")
+    p_gen.add_argument("--types", default="all",
+                       help="scenario types to place, a comma list (default: all); every "
+                            "route then holds at least one of them and no other type")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "inspect":
             print(json.dumps(inspect_file(args.file), indent=1))
         else:
-            routes = generate_routes(args.n, args.seed, args.split)
+            routes = generate_routes(args.n, args.seed, args.split, scenario_types(args.types))
             write_routes(args.out, routes)
             print(json.dumps({"out": args.out, "split": args.split, "seed": args.seed,
                               "num_routes": len(routes),

@@ -24,7 +24,9 @@ Summary (`eval_summary`, `validate_eval_summary`; summary.json of drivecot-eval)
   "scenario_types": {type: {"routes": n routes with it, "DS" / "RC" / "IS": means over those
                      routes, "infraction_counts": {kind: n attributed to it} (every kind)}},
   "unattributed_infraction_counts": {kind: n} (every kind),
-  "failed": [{"route_id", "error"}]          # routes whose job raised (not in "global")
+  "failed": [{"route_id", "error"}],         # routes whose job raised (not in "global")
+  "scenarios_left_out": [{"route_id", "name", "type", "reason"}]  # scenarios of the routes
+                                             # that could not be placed (results.json's)
 }
 """
 
@@ -35,7 +37,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from scenarios.criteria import INFRACTION_KINDS, MIN_SPEED, OUTSIDE_ROUTE
-from scenarios.metrics import summarize, validate_summary
+from scenarios.metrics import LEFT_OUT_KEY, summarize, validate_summary
 
 EVAL_SCHEMA = "drivecot.eval/2"  # 2: "repetitions"
 GRACE_S = 0.1  # an infraction this long after its scenario finished still counts for it
@@ -144,13 +146,15 @@ def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: s
             "global": summarize([o.results for o in outcomes]),
             "routes": routes, "scenario_types": types,
             "unattributed_infraction_counts": unattributed,
-            "failed": [{"route_id": str(i), "error": str(e)} for i, e in failed]}
+            "failed": [{"route_id": str(i), "error": str(e)} for i, e in failed],
+            LEFT_OUT_KEY: [{"route_id": o.results["route_id"], **x} for o in outcomes
+                           for x in o.results.get(LEFT_OUT_KEY, [])]}
 
 
 _TOP = {"schema": str, "driver": str, "routes_source": str, "seed": int, "repetitions": int,
         "global": dict, "routes": list, "scenario_types": dict,
         "unattributed_infraction_counts": dict, "failed": list}
-_OPTIONAL = {"cot_on_policy": dict}
+_OPTIONAL = {"cot_on_policy": dict, LEFT_OUT_KEY: list}
 _ROUTE = {"route_id": str, "town": str, "DS": float, "RC": float, "IS": float,
           "termination": str, "km_driven": float, "duration_s": float, "wall_s": float,
           "scenario_types": list, "infraction_counts": dict, "infractions": list,
@@ -221,6 +225,9 @@ def validate_eval_summary(d: dict) -> None:
                              f"{d['global']['infraction_counts'][k]})")
     for i, f in enumerate(d["failed"]):
         _check(f"failed[{i}]", f, {"route_id": str, "error": str})
+    for i, x in enumerate(d.get(LEFT_OUT_KEY, [])):
+        _check(f"{LEFT_OUT_KEY}[{i}]", x, {"route_id": str, "name": str, "type": str,
+                                           "reason": str})
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence]) -> list[str]:
@@ -275,6 +282,13 @@ def summary_markdown(d: dict) -> str:
                                  for m in ("precision", "recall")),
                             "/".join(str(v["rest"][k]) for k in ("tp", "fp", "fn")))
                            for h, v in d["cot_on_policy"].items()])]
+    if d.get(LEFT_OUT_KEY):
+        lines += ["", "## Scenarios left out", "",
+                  "Scenarios of the route file that could not be placed; their routes ran "
+                  "without them.", "",
+                  *_table(("route", "scenario", "type", "reason"),
+                          [(x["route_id"], x["name"], x["type"], x["reason"])
+                           for x in d[LEFT_OUT_KEY]])]
     if d["failed"]:
         lines += ["", "## Failed routes", "",
                   *(f"- {f['route_id']}: {(f['error'].strip().splitlines() or [''])[-1]}"

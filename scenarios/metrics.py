@@ -24,7 +24,9 @@ results.json (one per route; `validate_results` checks it; SCHEMA names the vers
   "completed": bool,
   "duration_s": float (simulated s), "wall_s": float, "ticks": int,
   "route_length_m": float, "km_driven": float,
-  "infractions_per_km": {kind: float}          # counts / max(km_driven, 0.001)
+  "infractions_per_km": {kind: float},         # counts / max(km_driven, 0.001)
+  "scenarios_left_out": [{"name": str, "type": str, "reason": str}]
+                            # scenarios of the route that could not be placed (optional key)
 }
 summary (`summarize`):
 {"schema": "drivecot.summary/1", "n_routes": int, "DS": mean, "RC": mean, "IS": mean,
@@ -98,8 +100,9 @@ def route_scores(infractions: Sequence[Infraction], rc: float, completed: bool) 
 def route_results(route_id: str, town: str, seed: int, driver: str,
                   infractions: Sequence[Infraction], rc: float, termination: str,
                   duration_s: float, wall_s: float, ticks: int, route_length_m: float,
-                  driven_m: float) -> dict:
-    """The results.json object of one route (schema in the module docstring)."""
+                  driven_m: float, left_out: Sequence[dict] = ()) -> dict:
+    """The results.json object of one route (schema in the module docstring); left_out: the
+    scenarios that could not be placed, {"name", "type", "reason"} each."""
     completed = termination == "completed"
     s = route_scores(infractions, rc, completed)
     km = driven_m / 1000.0
@@ -114,6 +117,7 @@ def route_results(route_id: str, town: str, seed: int, driver: str,
         "ticks": int(ticks), "route_length_m": round(float(route_length_m), 3),
         "km_driven": round(km, 6),
         "infractions_per_km": {k: n / max(km, MIN_KM) for k, n in s["infraction_counts"].items()},
+        "scenarios_left_out": [dict(x) for x in left_out],
     }
 
 
@@ -123,6 +127,8 @@ _TOP = {"schema": str, "route_id": str, "town": str, "seed": int, "driver": str,
         "ticks": int, "route_length_m": float, "km_driven": float,
         "infractions_per_km": dict}
 _INF = {"kind": str, "t_s": float, "xy": list, "actors": list, "detail": str}
+LEFT_OUT_KEY = "scenarios_left_out"
+_LEFT_OUT = ("name", "type", "reason")
 
 
 def _check_type(where: str, v, t: type, what: str = "results") -> None:
@@ -139,9 +145,14 @@ def validate_results(d: dict) -> None:
         if k not in d:
             raise ValueError(f"results: missing key {k!r}")
         _check_type(k, d[k], t)
-    extra = set(d) - set(_TOP)
+    extra = set(d) - set(_TOP) - {LEFT_OUT_KEY}
     if extra:
         raise ValueError(f"results: unknown keys {sorted(extra)}")
+    for i, x in enumerate(d.get(LEFT_OUT_KEY, [])):
+        if not isinstance(x, dict) or set(x) != set(_LEFT_OUT) or not all(
+                isinstance(x[k], str) for k in _LEFT_OUT):
+            raise ValueError(f"results: {LEFT_OUT_KEY}[{i}] = {x!r} must be an object of "
+                             f"strings {list(_LEFT_OUT)}")
     if d["schema"] != SCHEMA:
         raise ValueError(f"results: schema {d['schema']!r} is not {SCHEMA!r}")
     for k in ("DS", "RC", "IS"):

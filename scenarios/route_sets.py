@@ -170,6 +170,24 @@ def _parking_right(m: Map) -> set[int]:
     return out
 
 
+def _parking_exit_fits(m: Map, dense: Route) -> bool:
+    """Whether the route starts beside parking with a free spot for the ego, as ParkingExit
+    itself checks at run time (its `parking_spot`: a spot clear of the map's parked cars
+    within reach of the start)."""
+    from scenarios.registry import make_scenario  # lazy: the behaviours load on first use
+
+    if int(dense.lanes[0]) not in _parking_right(m):
+        return False
+    sc = make_scenario("ParkingExit", "probe",
+                       (*map(float, dense.points[0]), float(dense.heading[0])))
+    sc.locate(dense)
+    try:
+        sc.parking_spot(m)
+    except ValueError:
+        return False
+    return True
+
+
 def _junction_types(m: Map, junction_id: int, turn: int) -> list[str]:
     """Scenario types that fit entering junction `junction_id` with connector turn `turn`."""
     j = next((x for x in m.junctions if x.id == junction_id), None)
@@ -299,17 +317,21 @@ def _params(m: Map, typ: str, dense: Route, t: int, rng: np.random.Generator
     return params
 
 
-def _scenarios(m: Map, dense: Route, rng: np.random.Generator) -> list[ScenarioSpec]:
+def _scenarios(m: Map, dense: Route, rng: np.random.Generator,
+               only: frozenset[str] | None = None) -> list[ScenarioSpec]:
     """Scenarios on `dense`: ParkingExit first where it fits, then slots at least
     SCENARIO_GAP_M apart, each with a type drawn among those suiting it (favouring types not
-    yet used on this route)."""
+    yet used on this route); with `only`, of those types alone (slots that suit none stay
+    free)."""
     chosen: list[tuple[int, str]] = []
-    if int(dense.lanes[0]) in _parking_right(m):
+    if (only is None or "ParkingExit" in only) and _parking_exit_fits(m, dense):
         chosen.append((0, "ParkingExit"))
     last = chosen[-1][0] if chosen else -10**9
     used: dict[str, int] = {}
     for t, types, kind in _slots(m, dense):
-        if t - last < SCENARIO_GAP_M or (kind == "road" and rng.random() < 0.35):
+        if only is not None:
+            types = [x for x in types if x in only]
+        if not types or t - last < SCENARIO_GAP_M or (kind == "road" and rng.random() < 0.35):
             continue
         fresh = [x for x in types if x not in used] or types
         typ = str(fresh[int(rng.integers(len(fresh)))])
@@ -329,9 +351,10 @@ def _scenarios(m: Map, dense: Route, rng: np.random.Generator) -> list[ScenarioS
 
 # ---- public -----------------------------------------------------------------------------------
 def generate_route(route_id: str, map_name: str, map_seed: int, rng: np.random.Generator,
-                   max_tries: int = 20) -> RouteSpec:
+                   max_tries: int = 20, only: frozenset[str] | None = None) -> RouteSpec:
     """One route on map (`map_name`, `map_seed`), drawn from `rng`; its scenarios lie on its
-    dense route (checked)."""
+    dense route (checked). With `only` (scenario type names), scenarios of those types alone,
+    and a route that holds none of them is drawn again."""
     m = _map(map_name, int(map_seed))
     for _ in range(max_tries):
         route = _chain(m, rng, float(rng.uniform(MIN_ROUTE_M, MAX_ROUTE_M)))
@@ -345,15 +368,40 @@ def generate_route(route_id: str, map_name: str, map_seed: int, rng: np.random.G
             continue
         if dense.length_m < 0.9 * MIN_ROUTE_M:
             continue
-        spec = replace(bare, scenarios=_scenarios(m, dense, rng))
+        spec = replace(bare, scenarios=_scenarios(m, dense, rng, only))
         kept, _dropped = scenarios_on_route(spec, dense)
+        if only is not None and not kept:
+            continue
         return replace(spec, scenarios=[k.scenario for k in kept])
-    raise ValueError(f"no route found on map {map_name!r} seed {map_seed} in {max_tries} tries")
+    what = "" if only is None else f" with a scenario of {sorted(only)}"
+    raise ValueError(f"no route{what} found on map {map_name!r} seed {map_seed} in "
+                     f"{max_tries} tries")
 
 
-def generate_routes(n: int, seed: int, split: str = "train") -> list[RouteSpec]:
+def scenario_types(names: str) -> frozenset[str] | None:
+    """The scenario types a comma list names ("all" or "": every type of the catalogue,
+    returned as None: no restriction); an unknown name raises naming it and the known ones."""
+    if names in ("", "all"):
+        return None
+    out = frozenset(n.strip() for n in names.split(",") if n.strip())
+    unknown = sorted(out - set(SCENARIO_TYPES))
+    if unknown or not out:
+        raise ValueError(f"scenario types {unknown or names!r}: not in the catalogue "
+                         f"({', '.join(sorted(SCENARIO_TYPES))})")
+    return out
+
+
+ONLY_TRIES = 200  # route draws per map when the scenario types are restricted
+ONLY_MAPS = 8  # maps tried per route then (some maps fit no route with the types)
+
+
+def generate_routes(n: int, seed: int, split: str = "train",
+                    only: frozenset[str] | None = None) -> list[RouteSpec]:
     """`n` routes for `split` from `seed` (deterministic): maps cycle through MAP_MIX from a
-    seeded offset, map seeds are drawn from SPLIT_SEEDS[split]; ids `"<split>-<seed>-<i>"`."""
+    seeded offset, map seeds are drawn from SPLIT_SEEDS[split]; ids `"<split>-<seed>-<i>"`.
+    With `only` (scenario type names, `scenario_types`), every route holds scenarios of those
+    types alone, at least one: a map that fits none is passed over for the next of the mix
+    (ONLY_MAPS at most per route). Without it the routes are as they always were."""
     _check_split(split)
     if n < 0:
         raise ValueError(f"n must be >= 0, got {n}")
@@ -366,7 +414,20 @@ def generate_routes(n: int, seed: int, split: str = "train") -> list[RouteSpec]:
         map_name = MAP_MIX[(offset + i) % len(MAP_MIX)]
         map_seed = int(pool[int(rng.integers(len(pool)))])
         route_rng = np.random.default_rng([int(seed), split_i, i])
-        out.append(generate_route(f"{split}-{seed}-{i:03d}", map_name, map_seed, route_rng))
+        route_id = f"{split}-{seed}-{i:03d}"
+        if only is None:
+            out.append(generate_route(route_id, map_name, map_seed, route_rng))
+            continue
+        for k in range(ONLY_MAPS):
+            try:
+                out.append(generate_route(route_id, MAP_MIX[(offset + i + k) % len(MAP_MIX)],
+                                          map_seed, route_rng, ONLY_TRIES, only))
+                break
+            except ValueError:
+                map_seed = int(pool[int(route_rng.integers(len(pool)))])
+        else:
+            raise ValueError(f"route {route_id}: no map of {split!r} gave a route with a "
+                             f"scenario of {sorted(only)} in {ONLY_MAPS} maps")
     return out
 
 
@@ -383,4 +444,4 @@ def _builtin(name: str, n: int, seed: int) -> tuple[RouteSpec, ...]:
 
 
 __all__ = ["BUILTIN_SETS", "MAP_MIX", "SPLITS", "SPLIT_SEEDS", "WEATHER_FAMILIES",
-           "builtin_routes", "generate_route", "generate_routes"]
+           "builtin_routes", "generate_route", "generate_routes", "scenario_types"]

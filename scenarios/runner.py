@@ -225,7 +225,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
               town: str = "", out_dir: Path | str | None = None,
               world: World | None = None, driver_name: str | None = None,
               weathers: Keyframes | None = None,
-              on_step: StepHook | None = None, start_speed: float = 0.0) -> RunResult:
+              on_step: StepHook | None = None, start_speed: float = 0.0,
+              left_out: Sequence[dict] = ()) -> RunResult:
     """Run `route` with `driver` from `seed` (tick order in the module docstring).
 
     max_s: a hard cap on simulated time (s; termination "max_time"), on top of the route
@@ -236,8 +237,19 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     before `World.step`, with (world, driver, scenarios, control): the world is then in the
     state the driver decided on (what a dataset records); a true return ends the run there
     (termination "stopped", that tick not stepped). start_speed: the ego's speed at the reset
-    (m/s, along its heading; 0 when a scenario places the ego)."""
+    (m/s, along its heading; 0 when a scenario places the ego). left_out: scenarios of the
+    route already left out before the run ({"name", "type", "reason"}: `route_scenarios`);
+    those that cannot be placed in the world join them, in results.json's
+    "scenarios_left_out" (and on stderr)."""
     t_wall = time.perf_counter()
+    left_out = list(left_out)
+
+    def leave_out(sc, e: ValueError) -> None:
+        print(f"drivecot-run: route {route_id}: scenario left out: {e}", file=sys.stderr)
+        left_out.append({"name": str(getattr(sc, "name", type(sc).__name__)),
+                         "type": str(getattr(sc, "TYPE", "") or type(sc).__name__),
+                         "reason": str(e)})
+
     world = world or World(world_config)
     start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
     placeable = []
@@ -245,7 +257,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         try:
             pose = getattr(sc, "start_pose", lambda w, r: None)(world, route)
         except ValueError as e:  # left out, as one that cannot be set up below
-            print(f"drivecot-run: scenario left out: {e}", file=sys.stderr)
+            leave_out(sc, e)
             continue
         placeable.append(sc)
         if pose is not None:
@@ -258,7 +270,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
             sc.setup(world, route)
             kept.append(sc)
         except ValueError as e:
-            print(f"drivecot-run: scenario left out: {e}", file=sys.stderr)
+            leave_out(sc, e)
     scenarios = kept
     noise_rng = np.random.default_rng(seed)
     driver.reset(world.map, route)
@@ -302,7 +314,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     name = driver_name or getattr(driver, "name", type(driver).__name__)
     results = route_results(route_id, town, seed, name, infractions, crit.progress.rc_pct,
                             reason, world.t, time.perf_counter() - t_wall, len(controls),
-                            crit.progress.length_m, crit.progress.driven_m)
+                            crit.progress.length_m, crit.progress.driven_m, left_out)
     log_path = results_path = None
     if out_dir is not None:
         out = Path(out_dir)
@@ -336,16 +348,16 @@ def _town_config(town: str, vehicles: int, pedestrians: int, weather: str | Weat
     return WorldConfig(**kw), m
 
 
-def route_scenarios(spec, route: Route) -> list:
+def route_scenarios(spec, route: Route) -> tuple[list, list[dict]]:
     """The scenario objects of a route spec: those whose trigger lies on the dense route (the
-    leaderboard's 2 m / 10 degree rule), built from the registry; the others are reported on
-    stderr and left out."""
+    leaderboard's 2 m / 10 degree rule), built from the registry; and the others, left out
+    ({"name", "type", "reason"} each, also reported on stderr)."""
     from scenarios.registry import make_scenario  # lazy: keeps `run_route` free of types
     from scenarios.route_file import scenarios_on_route
 
     placed, dropped = scenarios_on_route(spec, route)
-    for d in dropped:
-        print(f"drivecot-run: {d.reason}", file=sys.stderr)
+    left_out = [{"name": d.scenario.name, "type": d.scenario.type, "reason": d.reason}
+                for d in dropped]
     out = []
     for p in placed:
         s = p.scenario
@@ -354,8 +366,11 @@ def route_scenarios(spec, route: Route) -> list:
         try:
             out.append(make_scenario(s.type, s.name, (x, y, math.radians(yaw_deg)), params))
         except ValueError as e:  # a type this project does not run (e.g. overtaking ones)
-            print(f"drivecot-run: scenario {s.name!r} left out: {e}", file=sys.stderr)
-    return out
+            left_out.append({"name": s.name, "type": s.type, "reason": str(e)})
+    for x in left_out:
+        print(f"drivecot-run: route {spec.id}: scenario {x['name']!r} left out: {x['reason']}",
+              file=sys.stderr)
+    return out, left_out
 
 
 class TownError(ValueError):
@@ -382,7 +397,8 @@ def run_spec(spec, driver: Driver, seed: int = 0, out_dir: Path | str | None = N
         raise TownError(f"route {spec.id}: town {spec.town!r}: {e}") from None
     world = World(config)
     route = dense_route(spec, world.map)
-    return run_route(config, route, driver, seed, route_scenarios(spec, route), max_s=max_s,
+    scenarios, left_out = route_scenarios(spec, route)
+    return run_route(config, route, driver, seed, scenarios, max_s=max_s, left_out=left_out,
                      criteria_config=criteria_config,
                      route_id=str(spec.id) if route_id is None else route_id, town=str(spec.town),
                      out_dir=out_dir, world=world, driver_name=driver_name, weathers=keyframes,

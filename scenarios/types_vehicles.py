@@ -49,14 +49,17 @@ class ParkingExit(Scenario):
         "flow_distance": 25.0, "flow_speed": 10.0}
     END_M = 40.0
 
-    def _parking(self, world) -> tuple[int, float]:
-        lt = world.map.lanes
-        lane = side_lane(world.map, self.trigger_lane, self.p("direction"), (LaneKind.PARKING,))
+    def parking_spot(self, world_map) -> tuple[int, float]:
+        """The ego's spot (parking lane, arc length m) beside the located trigger point; a
+        ValueError says why there is none (the route generator asks before it places the
+        scenario, the runner leaves it out)."""
+        lt = world_map.lanes
+        lane = side_lane(world_map, self.trigger_lane, self.p("direction"), (LaneKind.PARKING,))
         if lane < 0:
             raise ValueError(f"scenario {self.name!r} (ParkingExit): no parking lane on the "
                              f"{self.p('direction')} of lane {self.trigger_lane}")
         s = self.trigger_s * lt.length[lane] / max(lt.length[self.trigger_lane], 1e-9)
-        spot = self._free_spot(world.map, lane, float(s))
+        spot = self._free_spot(world_map, lane, float(s))
         off = math.inf if spot is None else float(np.hypot(*(
             lt.pose(np.array([lane]), np.array([spot]))[0][0]
             - self.route.points[self.trigger_index])))
@@ -90,13 +93,13 @@ class ParkingExit(Scenario):
     def start_pose(self, world, route) -> tuple[np.ndarray, float]:
         """The parking spot beside the trigger point."""
         self.locate(route)
-        lane, s = self._parking(world)
+        lane, s = self.parking_spot(world.map)
         xy, h = world.map.lanes.pose(np.array([lane]), np.array([s]))
         return xy[0], float(h[0])
 
     def spawn(self, world) -> None:
         lt = world.map.lanes
-        lane, s = self._parking(world)
+        lane, s = self.parking_spot(world.map)
         for ds in (self.p("front_vehicle_distance"), -self.p("behind_vehicle_distance")):
             xy, h = lt.pose(np.array([lane]), np.array([s + ds]))
             self.actors.append(standing(world, ActorKind.VEHICLE, xy[0], float(h[0])))

@@ -23,7 +23,7 @@ from dataset.jobs import plan_jobs, run_job
 from dataset.record import RECORDED, TRIGGER_TIMEOUT
 from dataset.schema import SCHEMA_VERSION, row_schema
 from dataset.shards import PART_SUFFIX
-from scenarios.route_file import read_routes
+from scenarios.route_file import ParamValue, read_routes
 from tests.dataset.gen_helpers import LIMIT, TINY, tiny_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -149,6 +149,22 @@ def test_failing_scenario_is_reported_retried_and_the_rest_go_on(routes_xml, tmp
     assert summary["scenarios"] == 1 and summary["samples"] > 0
     info = json.loads((tmp_path / "ds/meta/info.json").read_text())
     assert info["failures"][0]["seed"] == summary["failed"][0]["seed"]
+
+
+def test_a_scenario_that_cannot_be_placed_is_recorded_with_its_reason(routes_xml, tmp_path):
+    r0 = read_routes(routes_xml)[0]
+    s0 = r0.scenarios[0]
+    nowhere = replace(s0, type="ParkingExit", name="ParkingExit_1",  # no parking on the left
+                      params={"direction": ParamValue("left")})
+    summary = generate([replace(r0, scenarios=[nowhere])], "tiny", tmp_path / "ds", TINY,
+                       workers=1, stream=io.StringIO())
+    assert summary["terminations"] == {"left_out": 1} and summary["failed"] == []
+    [row] = pq.read_table(tmp_path / "ds/meta/scenarios.parquet").to_pylist()
+    assert row["termination"] == "left_out" and row["left_out_reason"]
+    info = json.loads((tmp_path / "ds/meta/info.json").read_text())
+    assert info["scenarios_left_out"] == [{"scenario_id": row["scenario_id"],
+                                           "route_id": str(r0.id), "type": "ParkingExit",
+                                           "reason": row["left_out_reason"]}]
 
 
 def test_resume_with_another_config_is_refused(tiny, routes_xml):

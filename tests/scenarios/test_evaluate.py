@@ -80,6 +80,8 @@ def _outcomes() -> list[RouteOutcome]:
                      "routes/a/results.json")
     b = RouteOutcome(_results("b", [], 40.0, "vehicle_blocked"), ("ControlLoss",), (),
                      "routes/b/results.json")
+    b.results["scenarios_left_out"] = [{"name": "ParkingExit_1", "type": "ParkingExit",
+                                        "reason": "no free parking spot"}]
     return [a, b]
 
 
@@ -103,7 +105,10 @@ def test_eval_summary_means_counts_and_per_scenario_type():
     assert s["routes"][0]["infractions"][0] == {"kind": "collisions_vehicle", "t_s": 12.0,
                                                 "scenario": "HardBreakRoute"}
     assert s["failed"] == [{"route_id": "c", "error": "Traceback...\nValueError: boom"}]
+    assert s["scenarios_left_out"] == [{"route_id": "b", "name": "ParkingExit_1",
+                                        "type": "ParkingExit", "reason": "no free parking spot"}]
     md = summary_markdown(s)
+    assert "| b | ParkingExit_1 | ParkingExit | no free parking spot |" in md
     assert "| DS | RC | IS |" in md and f"| {g['DS']:.2f} | 70.00 |" in md
     assert "| HardBreakRoute | 1 |" in md and "- c: ValueError: boom" in md
     assert "| red_light | 1 | 1.43 |" in md
@@ -119,6 +124,7 @@ def test_eval_summary_means_counts_and_per_scenario_type():
      "red_light counts do not add up"),
     (("unattributed_infraction_counts", "route_dev"), -1, "a count >= 0"),
     (("failed",), [{"route_id": "c"}], r"failed\[0\] missing key 'error'"),
+    (("scenarios_left_out", 0, "reason"), None, r"scenarios_left_out\[0\].reason"),
 ])
 def test_validate_eval_summary_names_what_is_wrong(path, value, match):
     s = copy.deepcopy(eval_summary(_outcomes(), "idm", "eval", 0))

@@ -94,6 +94,7 @@ def test_results_schema_and_summary():
     lambda r: r.update(seed="0"),
     lambda r: r.update(extra=1),
     lambda r: r["infraction_counts"].update(red_light=5),
+    lambda r: r.update(scenarios_left_out=[{"name": "x", "type": "ParkingExit"}]),
 ])
 def test_schema_violations_are_reported(breakage):
     r = _results("0", [inf(COLLISION_VEHICLE)], 50.0, "route_dev", 1.0)

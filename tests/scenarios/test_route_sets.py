@@ -3,14 +3,22 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
 
 from scenarios.catalog import EXCLUDED_TYPES, SCENARIO_TYPES
 from scenarios.cli import main
+from scenarios.registry import make_scenario
 from scenarios.route_file import dense_route, read_routes, routes_to_xml, scenarios_on_route
-from scenarios.route_sets import BUILTIN_SETS, SPLIT_SEEDS, builtin_routes, generate_routes
+from scenarios.route_sets import (
+    BUILTIN_SETS,
+    SPLIT_SEEDS,
+    builtin_routes,
+    generate_routes,
+    scenario_types,
+)
 
 
 @pytest.fixture(scope="module")
@@ -83,3 +91,34 @@ def test_generate_cli_writes_a_file_inspect_reads(tmp_path, capsys):
     assert d["num_routes"] == 2
     assert all(int(r["town"].split(":")[1]) >= 1000 for r in d["routes"])
     assert all(r["num_scenarios"] == len(r["scenarios"]) > 0 for r in d["routes"])
+
+
+def test_types_restrict_the_scenarios_and_every_route_holds_one(tmp_path, capsys):
+    assert scenario_types(" ParkingExit,HardBreakRoute") == {"ParkingExit", "HardBreakRoute"}
+    only = scenario_types("ParkingExit")
+    routes = generate_routes(2, 5, "train", only)
+    assert len(routes) == 2
+    assert all(r.scenarios for r in routes)
+    assert {s.type for r in routes for s in r.scenarios} == {"ParkingExit"}
+    for r in routes:  # placed only where ParkingExit finds its spot at run time
+        m = r.build_map()
+        for s in r.scenarios:
+            sc = make_scenario(s.type, s.name, (*s.trigger_point[:2],
+                                                math.radians(s.trigger_point[3])))
+            sc.locate(dense_route(r, m))
+            sc.parking_spot(m)
+    out = tmp_path / "pe.xml"
+    assert main(["generate", "--n", "1", "--seed", "5", "--out", str(out),
+                 "--types", "ParkingExit"]) == 0
+    capsys.readouterr()
+    assert read_routes(out) == routes[:1]  # deterministic, route i independent of n
+
+
+def test_types_all_changes_nothing_and_unknown_types_are_named(routes):
+    assert scenario_types("all") is None and scenario_types("") is None
+    assert routes_to_xml(generate_routes(2, 11, "train", scenario_types("all"))) == \
+        routes_to_xml(routes[:2])
+    with pytest.raises(ValueError, match="NoSuchScenario"):
+        scenario_types("ParkingExit,NoSuchScenario")
+    assert main(["generate", "--n", "1", "--seed", "0", "--out", "/dev/null",
+                 "--types", "Nope"]) == 1

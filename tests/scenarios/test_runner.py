@@ -314,5 +314,9 @@ def test_replay_rebuilds_registry_scenarios_and_the_start_pose(tmp_path):
     meta = json.loads(str(np.load(res.log_path)["meta"]))
     assert [s["name"] for s in meta["scenario_specs"]] == ["cross"]
     assert meta["start"][:2] == pytest.approx(list(route.points[0]))
+    written = json.loads(res.results_path.read_text())
+    validate_results(written)
+    [gone] = written["scenarios_left_out"]  # recorded with its reason, not only on stderr
+    assert (gone["name"], gone["type"]) == ("impossible", "HighwayExit") and gone["reason"]
     digests = [t.digest() for t in replay(res.log_path)]
     assert digests == list(res.digests)

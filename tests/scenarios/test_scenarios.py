@@ -398,7 +398,7 @@ def test_parking_exit_without_a_free_spot_near_the_trigger_is_left_out(urban: Wo
     route = straight_route(urban)
     sc = make_scenario("ParkingExit", "p", trigger_at(route, 15))
     sc.locate(route)
-    lane, s = sc._parking(urban)  # a free spot on the plain map
+    lane, s = sc.parking_spot(urban.map)  # a free spot on the plain map
     lt = urban.map.lanes
     assert lt.kind[lane] == LaneKind.PARKING
     cars = lt.polyline(lane)[::5]  # a parked car every 5 m along the whole lane
