@@ -11,7 +11,9 @@ DIR/routes/<route id>/results.json (scenarios.metrics' schema) and run_log.npz, 
 with --video (scenarios.replay.render_video: top-down view, front camera and the CoT decision
 when the driver gives one). Then DIR/summary.json (scenarios.evaluation's schema: global means,
 infractions per km by kind, per route, per scenario type) and DIR/summary.md (the tables). A
-route whose job raises is listed under "failed" and makes the exit status 1. As the
+route whose job raises is listed under "failed", makes the exit status 1 and still counts in
+the global means, as the leaderboard divides by every planned route: termination "crashed",
+RC 0, DS 0 (`crashed_outcome`). As the
 leaderboard's --repetitions: with N > 1 every route runs N times, repetition k with world seed
 S + k, each a route of its own, "<route id>_rep<k>" (its folder and its results' route_id), and
 the global scores are means over all of them (a route's DS moves by 10-20 points between world
@@ -41,7 +43,7 @@ from pathlib import Path
 from dataset.backends import BACKENDS, run_all
 from expert.shadow import HeadAgreement, ShadowExpert, merge
 from scenarios.agent_driver import AgentDriver
-from scenarios.criteria import CriteriaConfig
+from scenarios.criteria import CRASHED, CriteriaConfig
 from scenarios.driver_spec import DriverSpecError, make_eval_driver
 from scenarios.evaluation import (
     RouteOutcome,
@@ -50,9 +52,10 @@ from scenarios.evaluation import (
     summary_markdown,
     validate_eval_summary,
 )
+from scenarios.metrics import route_results
 from scenarios.route_file import RouteSpec, read_routes
 from scenarios.route_sets import SPLITS, builtin_routes
-from scenarios.runner import DRIVERS, run_spec
+from scenarios.runner import DRIVERS, RESULTS_NAME, run_spec
 
 SUMMARY_NAME = "summary.json"
 ON_POLICY_NAME = "cot_on_policy.json"
@@ -115,6 +118,20 @@ def run_eval_job(job: EvalJob) -> RouteOutcome:
     return outcome
 
 
+def crashed_outcome(job: EvalJob) -> RouteOutcome:
+    """The outcome of a route whose job raised, scored as the leaderboard scores a crashed
+    route (its statistics without criteria: RC 0, no penalty, DS 0), its results.json written
+    over whatever an earlier run left; it counts in the global means, which are over every
+    planned route."""
+    rel = Path("routes") / job.route_id / RESULTS_NAME
+    results = route_results(job.route_id, job.spec.town, job.seed, job.agent, [], 0.0, CRASHED,
+                            0.0, 0.0, 0, 0.0, 0.0)
+    path = Path(job.out) / rel
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(results, indent=1))
+    return RouteOutcome(results, (), (), str(rel))
+
+
 def load_routes(source: str) -> list[RouteSpec]:
     """A built-in route set (scenarios.route_sets.SPLITS) or a route file's routes."""
     if source in SPLITS:
@@ -149,7 +166,7 @@ def evaluate(specs: list[RouteSpec], agent: str, out: Path, routes_source: str,
             failed.append((rid, err))
             print(f"drivecot-eval: route {rid} failed: {err.strip().splitlines()[-1]}",
                   file=stream)
-            continue
+            outcome = crashed_outcome(job)
         done[rid] = outcome
         s = outcome.results["scores"]
         print(f"drivecot-eval: {rid} DS {s['DS']:.1f} RC {s['RC']:.1f} IS {s['IS']:.3f} "

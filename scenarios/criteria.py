@@ -91,8 +91,9 @@ INFRACTION_KINDS: tuple[str, ...] = (
 # termination reasons (RunResult.termination / results.json "termination")
 COMPLETED = "completed"
 MAX_TIME = "max_time"
+CRASHED = "crashed"  # the route's run raised (the driver or the simulation): no criteria ran
 TERMINATIONS: tuple[str, ...] = (COMPLETED, ROUTE_DEVIATION, VEHICLE_BLOCKED, ROUTE_TIMEOUT,
-                                 MAX_TIME)
+                                 MAX_TIME, CRASHED)
 
 
 @dataclass(frozen=True)

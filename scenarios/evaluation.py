@@ -14,8 +14,9 @@ Summary (`eval_summary`, `validate_eval_summary`; summary.json of drivecot-eval)
   "schema": "drivecot.eval/2", "driver": str, "routes_source": str, "seed": int (the first
   repetition's world seed), "repetitions": int (runs of each route: seeds seed .. seed + n - 1;
   with n > 1 each run is a "route" of its own, id "<route id>_rep<k>", as the leaderboard's),
-  "global": scenarios.metrics.summarize over the routes that ran (means of DS / RC / IS,
-            infraction counts and per km over the total km, terminations),
+  "global": scenarios.metrics.summarize over every planned route (means of DS / RC / IS,
+            infraction counts and per km over the total km, terminations; a route that
+            crashed counts with termination "crashed", RC 0, DS 0),
   "routes": [{"route_id", "town", "DS", "RC", "IS", "termination", "km_driven",
               "duration_s" (simulated s), "wall_s", "scenario_types": [type per scenario
               that ran, in route order], "infraction_counts": {kind: n} (every kind),
@@ -24,7 +25,7 @@ Summary (`eval_summary`, `validate_eval_summary`; summary.json of drivecot-eval)
   "scenario_types": {type: {"routes": n routes with it, "DS" / "RC" / "IS": means over those
                      routes, "infraction_counts": {kind: n attributed to it} (every kind)}},
   "unattributed_infraction_counts": {kind: n} (every kind),
-  "failed": [{"route_id", "error"}],         # routes whose job raised (not in "global")
+  "failed": [{"route_id", "error"}],         # routes whose job raised (why they crashed)
   "scenarios_left_out": [{"route_id", "name", "type", "reason"}]  # scenarios of the routes
                                              # that could not be placed (results.json's)
 }

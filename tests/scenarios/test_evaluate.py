@@ -271,8 +271,14 @@ def test_a_failing_route_is_listed_and_sets_the_exit_status(routes_xml, tmp_path
                   str(routes_xml), "--out", str(out), "--route-ids", "r0", *ARGS])
     assert rc == 1
     s = json.loads((out / "summary.json").read_text())
-    assert s["global"]["n_routes"] == 0 and s["failed"][0]["route_id"] == "r0"
+    assert s["failed"][0]["route_id"] == "r0"
     assert "RuntimeError: kaboom" in s["failed"][0]["error"]
+    g = s["global"]  # counted as the leaderboard counts a crashed route: in the means, 0
+    assert g["n_routes"] == 1 and g["terminations"] == {"crashed": 1}
+    assert (g["DS"], g["RC"]) == (0.0, 0.0)
+    crashed = json.loads((out / "routes/r0/results.json").read_text())
+    validate_results(crashed)
+    assert crashed["termination"] == "crashed" and crashed["scores"]["DS"] == 0.0
 
 
 class Exploding(IDMDriver):
