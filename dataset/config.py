@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dataset.schema import VIEWS
+from sim.fields import check_field_types
 from sim.sensors.camera import RIG_TABLE, CameraSpec, rig
 from sim.sensors.lidar import LidarSpec
 
@@ -61,6 +62,7 @@ class GenerateConfig:
     dagger_round: int = 0
 
     def __post_init__(self) -> None:
+        check_field_types(self)  # a JSON "30" or "no" fails here, naming the field
         known = [r[0] for r in RIG_TABLE]
         for c in self.cameras:
             if c not in known:
@@ -70,10 +72,10 @@ class GenerateConfig:
         if len(set(self.cameras)) != len(self.cameras):
             raise ValueError(f"GenerateConfig: cameras {self.cameras!r} repeat an id")
         w, h = self.resolution
-        if not (isinstance(w, int) and isinstance(h, int) and w > 0 and h > 0):
+        if not (w > 0 and h > 0):
             raise ValueError(f"GenerateConfig: resolution {self.resolution!r} must be two "
                              f"integers > 0 (width, height)")
-        if not 1 <= int(self.jpeg_quality) <= 100:
+        if not 1 <= self.jpeg_quality <= 100:
             raise ValueError(f"GenerateConfig: jpeg_quality {self.jpeg_quality!r} must be in "
                              f"1..100")
         if not 0.0 <= self.start_speed_share <= 1.0:
@@ -105,7 +107,7 @@ class GenerateConfig:
         bad = sorted(set(d) - names)
         if bad:
             raise ValueError(f"GenerateConfig: unknown keys {bad}; known: {sorted(names)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        return cls(**{k: _tuple(v) for k, v in d.items()})
 
     @classmethod
     def from_file(cls, path: str | Path) -> GenerateConfig:
@@ -117,6 +119,11 @@ class GenerateConfig:
             return cls.from_dict(d)
         except (OSError, ValueError, TypeError) as e:
             raise ValueError(f"{path}: {e}") from None
+
+
+def _tuple(v):
+    """JSON lists (nested too) back to the tuples the config holds."""
+    return tuple(_tuple(x) for x in v) if isinstance(v, list) else v
 
 
 def parse_resolution(text: str) -> tuple[int, int]:

@@ -161,6 +161,10 @@ def generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateCo
     """Generate (or resume) the dataset of these routes in `out`; returns the summary."""
     stream = stream or sys.stderr
     out = Path(out)
+    if workers < 1:  # before anything is written
+        raise ValueError(f"--workers {workers}: must be at least 1")
+    if limit is not None and limit < 1:
+        raise ValueError(f"--limit {limit}: must be at least 1 (the first N scenarios)")
     jobs = plan_jobs(routes, route_set)[:limit]
     _check_plan(out, {"schema_version": SCHEMA_VERSION, "config": cfg.to_dict(),
                       "route_set": route_set, "scenarios": [j.scenario_id for j in jobs]})
@@ -250,7 +254,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(e))
     routes, route_set = load_routes(a.routes or "train")
     limit = a.limit if a.limit is not None else (DEFAULT_LIMIT if a.routes is None else None)
-    summary = generate(routes, route_set, a.out, cfg, a.workers, a.backend, a.address, limit)
+    try:
+        summary = generate(routes, route_set, a.out, cfg, a.workers, a.backend, a.address,
+                           limit)
+    except ValueError as e:
+        ap.error(str(e))
     print(json.dumps(summary))
     return 0 if not summary.get("failed") else 1
 
