@@ -94,9 +94,15 @@ class World:
 
     # ---- stepping ---------------------------------------------------------------------------
     def step(self, throttle: float, steer: float, brake: float) -> list[CollisionEvent]:
-        """Advance one fixed step of 1/20 s. Returns the collisions that started in it."""
+        """Advance one fixed step of 1/20 s. Returns the collisions that started in it. A
+        control that is not finite (NaN, inf) raises ValueError and leaves the world as it
+        was (it would make the ego state NaN for good)."""
         dt, t = self.dt, self.t
-        self.control = (float(throttle), float(steer), float(brake))
+        control = (float(throttle), float(steer), float(brake))
+        if not all(math.isfinite(v) for v in control):
+            raise ValueError(f"World.step: control (throttle, steer, brake) = {control} must be "
+                             f"finite; the world is left at t = {t:.2f} s")
+        self.control = control
         self.light_state = self.signals.state(t)
         lane_light = self.signals.lane_state(self.light_state)
         self.ego = ego_step(self.config.ego, self.ego, throttle, steer, brake, dt)

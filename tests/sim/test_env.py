@@ -207,3 +207,17 @@ def test_bad_weather_lists_presets() -> None:
     with pytest.raises(ValueError, match="ClearNoon") as err:
         _make({"weather": "Sunny"})
     assert "'Sunny'" in str(err.value) and "HardRainNight" in str(err.value)
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0, 0.0], [0.5, 0.0, np.nan]])
+def test_a_non_finite_action_raises_and_leaves_the_env_usable(bad) -> None:
+    env = _make()
+    obs, _ = env.reset(seed=3)
+    env.step([0.5, 0.0, 0.0])
+    t, before = env.unwrapped.world.t, env.unwrapped.world.ego
+    with pytest.raises(ValueError, match="must be finite"):
+        env.step(bad)
+    assert env.unwrapped.world.t == t and env.unwrapped.world.ego == before
+    obs, *_ = env.step([0.5, 0.0, 0.0])
+    assert np.all(np.isfinite(obs))
+    env.close()

@@ -162,3 +162,14 @@ def test_scripted_add_without_a_size_for_its_kind_is_refused_whole() -> None:
         world.scripted.add(ActorKind.STATIC, route.points[20], route.points[21], 0.0, 0.0)
     assert len(world.scripted.id) == len(world.scripted.size) == before
     world.step(0.0, 0.0, 0.0)  # the world still steps
+
+
+def test_a_non_finite_control_raises_before_the_world_changes() -> None:
+    w = World(CONFIGS["urban"])
+    route = random_route(w.map, np.random.default_rng(3), 200.0)
+    w.reset(0, route.points[0], float(route.heading[0]))
+    w.step(0.3, 0.0, 0.0)
+    t, ego = w.t, w.ego
+    with pytest.raises(ValueError, match=r"control .* must be finite"):
+        w.step(0.3, float("inf"), 0.0)
+    assert (w.t, w.ego) == (t, ego)
