@@ -16,6 +16,7 @@ and SHA-256 per shard) and removes the parts.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -68,9 +69,22 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+@functools.cache
+def _leaf_paths(schema: pa.Schema) -> tuple[str, ...]:
+    """The Parquet leaf column paths of `schema` ("waypoints.list.element.list.element"): the
+    writer's per-column options are keyed by them, so a nested column keyed by its top-level
+    name alone would be written uncompressed."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(schema.empty_table(), sink)
+    meta = pq.read_metadata(pa.BufferReader(sink.getvalue()))
+    return tuple(meta.schema.column(i).path for i in range(meta.num_columns))
+
+
 def _writer_options(schema: pa.Schema) -> dict:
+    """JPEG columns stored as they are, every other leaf (nested ones too) zstd."""
     cams = set(cameras_of(schema))
-    return {"compression": {f.name: "none" if f.name in cams else "zstd" for f in schema},
+    return {"compression": {p: "none" if p.split(".")[0] in cams else "zstd"
+                            for p in _leaf_paths(schema)},
             "use_dictionary": [f.name for f in schema if f.name not in cams
                                and (pa.types.is_string(f.type) or pa.types.is_integer(f.type))],
             "write_statistics": [f.name for f in schema if f.name not in cams]}

@@ -56,3 +56,18 @@ def test_shards_written_in_threads_equal_those_written_one_by_one(tmp_path):
     assert [(s["split"], s["scenarios"]) for s in manifests[0]["shards"]] == [
         ("train", ["s0"]), ("train", ["s1"]), ("train", ["s2"]), ("train", ["s3"]),
         ("test", ["s4"])]
+
+
+def test_nested_columns_are_compressed_and_jpeg_columns_are_not(tmp_path):
+    schema = SCHEMA.append(pa.field("CAM_FRONT", pa.binary()))
+    t = _rows("a", 40, 3)
+    t = t.append_column("CAM_FRONT", pa.array([b"\xff\xd8jpeg"] * 40, pa.binary()))
+    write_part(tmp_path, "a", t, {})
+    manifest = pack(tmp_path, {"train": ["a"]}, schema, 256.0)
+    meta = pq.read_metadata(tmp_path / manifest["shards"][0]["path"])
+    codec = {meta.schema.column(i).path: meta.row_group(0).column(i).compression
+             for i in range(meta.num_columns)}
+    assert codec["lidar.list.element.list.element"] == "ZSTD"  # a nested leaf
+    assert codec["CAM_FRONT"] == "UNCOMPRESSED" and codec["index"] == "ZSTD"
+    assert pq.read_table(tmp_path / manifest["shards"][0]["path"]).equals(
+        t.set_column(1, "index", pa.array(np.arange(40))))
