@@ -116,9 +116,9 @@ class ClipDataset(Dataset):
             splits = sorted({s["split"] for s in manifest["shards"]})
             raise ValueError(f"{manifest_path}: no shard of split {split!r} (splits: {splits})")
         tables, where = [], []
-        for k, s in enumerate(self.shards):
-            pf = pq.ParquetFile(self.root / s["path"])
-            tables.append(pf.read(columns=list(LABELS)))
+        for k in range(len(self.shards)):
+            pf = self._open(k)
+            tables.append(self._checked(k, lambda pf=pf: pf.read(columns=list(LABELS))))
             groups = [pf.metadata.row_group(g).num_rows for g in range(pf.num_row_groups)]
             starts = np.concatenate([[0], np.cumsum(groups)[:-1]])
             rows = np.arange(sum(groups))
@@ -138,6 +138,26 @@ class ClipDataset(Dataset):
         cam = self.info["cameras"][self.cameras[0]]
         self.hw = (size[1], size[0]) if size else (cam["height"], cam["width"])
         self._frames = self._decode_all() if preload else None
+
+    def _open(self, shard: int) -> pq.ParquetFile:
+        """Shard `shard` of the split, its size checked against the manifest (a truncated or
+        replaced file fails here, naming it) and its pages' CRC32 verified on every read."""
+        s = self.shards[shard]
+        path = self.root / s["path"]
+        size = path.stat().st_size if path.exists() else None
+        if size != s["bytes"]:
+            raise ValueError(f"{path}: {size} bytes where the manifest says {s['bytes']}: the "
+                             f"shard is missing, truncated or replaced (regenerate it)")
+        return self._checked(shard, lambda: pq.ParquetFile(path,
+                                                           page_checksum_verification=True))
+
+    def _checked(self, shard: int, read):
+        """`read()`, a corrupt shard's error turned into a ValueError naming the file."""
+        try:
+            return read()
+        except (OSError, pa.ArrowInvalid) as e:
+            raise ValueError(f"{self.root / self.shards[shard]['path']}: corrupt shard ({e}); "
+                             f"its manifest SHA-256 is {self.shards[shard]['sha256']}") from e
 
     def _decode_all(self) -> np.ndarray:
         frames = np.empty((len(self), len(self.cameras), 3, *self.hw), np.uint8)
@@ -175,9 +195,9 @@ class ClipDataset(Dataset):
             self._cache.move_to_end(key)
             return self._cache[key]
         if shard not in self._files:
-            self._files[shard] = pq.ParquetFile(self.root / self.shards[shard]["path"])
+            self._files[shard] = self._open(shard)
         cols = list(self.cameras) + (["lidar"] if self.lidar else [])
-        t = self._files[shard].read_row_group(group, columns=cols)
+        t = self._checked(shard, lambda: self._files[shard].read_row_group(group, columns=cols))
         self._cache[key] = t
         if len(self._cache) > self.cache_row_groups:
             self._cache.popitem(last=False)

@@ -87,7 +87,8 @@ def _writer_options(schema: pa.Schema) -> dict:
                             for p in _leaf_paths(schema)},
             "use_dictionary": [f.name for f in schema if f.name not in cams
                                and (pa.types.is_string(f.type) or pa.types.is_integer(f.type))],
-            "write_statistics": [f.name for f in schema if f.name not in cams]}
+            "write_statistics": [f.name for f in schema if f.name not in cams],
+            "write_page_checksum": True}  # CRC32 per page: readers verify what they read
 
 
 def part_path(root: Path, scenario_id: str) -> Path:

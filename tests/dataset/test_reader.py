@@ -106,3 +106,31 @@ def test_preloaded_items_equal_decoded_ones(tiny):
     for i in (0, len(lazy) // 2, len(lazy) - 1):
         assert torch.equal(lazy[i]["images"], eager[i]["images"])
         assert lazy[i]["images"].shape == (2, 3, 3, 16, 32)
+
+
+def _copy(out, tmp_path):
+    import shutil
+
+    dst = tmp_path / "copy"
+    shutil.copytree(out, dst)
+    manifest = json.loads((dst / "meta/manifest.json").read_text())
+    return dst, dst / next(s["path"] for s in manifest["shards"] if s["split"] == "train")
+
+
+def test_a_truncated_shard_fails_at_construction_naming_it(tiny, tmp_path):
+    root, shard = _copy(tiny[0], tmp_path)
+    shard.write_bytes(shard.read_bytes()[:-100])
+    with pytest.raises(ValueError, match=f"{shard}: .* truncated"):
+        ClipDataset(root, "train")
+
+
+def test_flipped_bytes_in_a_shard_fail_on_read_naming_it(tiny, tmp_path):
+    root, shard = _copy(tiny[0], tmp_path)
+    data = bytearray(shard.read_bytes())
+    mid = len(data) // 2  # inside the camera / LiDAR pages
+    data[mid:mid + 64] = bytes(b ^ 0xFF for b in data[mid:mid + 64])
+    shard.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match=f"{shard}: corrupt shard"):
+        ds = ClipDataset(root, "train", lidar=True)
+        for i in range(len(ds)):
+            ds[i]
