@@ -10,14 +10,23 @@ keeps the jobs of one town on the workers that ran that town before); a finished
 part file, so a killed run started again with the same arguments skips what is done and gives
 the same dataset as an uninterrupted run. A job that raises is reported with its seed and
 retried once after the others; what still fails is left out and listed in the summary (and in
-meta/info.json). When all jobs are done: splits by scenario (dataset.splits), shards, the
-manifest, meta/info.json and meta/scenarios.parquet. The last line printed is a JSON summary.
+meta/info.json), and its part files stay: a rerun retries the failed scenarios (with the route
+file as it is then) and packs the shards again. When all jobs are done: splits by scenario
+(dataset.splits), shards, the manifest, meta/info.json and meta/scenarios.parquet. The last
+line printed is a JSON summary.
+
+One run writes a folder at a time (dataset.lock: a second is refused, naming the first's pid).
+The plan (meta/plan.json: config, route set, scenarios, a digest of each scenario's route
+spec) must match to resume; a scenario changed in the route file after it was recorded is
+refused, and --overwrite starts the folder anew.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import shutil
 import sys
 import time
 from collections import Counter
@@ -32,6 +41,7 @@ import pyarrow.parquet as pq
 from dataset.backends import BACKENDS, run_all
 from dataset.config import GenerateConfig, parse_resolution
 from dataset.jobs import ScenarioJob, job_seed, plan_jobs, run_job
+from dataset.lock import FolderBusy, writer_lock
 from dataset.progress import Progress
 from dataset.record import LEFT_OUT
 from dataset.schema import SAMPLE_HZ, SCHEMA_VERSION, features, row_schema
@@ -48,7 +58,7 @@ from dataset.shards import (
     write_part,
 )
 from dataset.splits import assign_splits, split_report
-from scenarios.route_file import RouteSpec, read_routes
+from scenarios.route_file import RouteSpec, read_routes, routes_to_xml
 from scenarios.route_sets import builtin_routes
 from sim.config import DT
 
@@ -83,22 +93,58 @@ def _town(job: ScenarioJob) -> str:
     return job.route.town
 
 
-def _check_plan(out: Path, plan: dict) -> None:
-    """Record the plan of a new run; refuse to resume a run planned differently."""
+def _digests(jobs: list[ScenarioJob]) -> dict[str, str]:
+    """scenario id -> SHA-256 (16 hex) of what its data comes from: its route's XML with
+    that scenario alone (waypoints, town, weather and the scenario's own parameters)."""
+    return {j.scenario_id: hashlib.sha256(routes_to_xml(
+        [replace(j.route, scenarios=[j.scenario])]).encode()).hexdigest()[:16] for j in jobs}
+
+
+def _check_plan(out: Path, plan: dict, recorded: set[str]) -> None:
+    """Record the plan of a run; refuse to resume a run planned differently (config, route
+    set, scenario list), or one where a scenario whose rows the folder holds (`recorded`)
+    changed in the route file since. A changed scenario with no rows yet (a failed one,
+    fixed) is taken as it is now."""
     path = out / PLAN
     plan = json.loads(json.dumps(plan))  # tuples as the file holds them: lists
-    if not path.exists():
-        write_json(path, plan)
-        return
-    old = json.loads(path.read_text())
-    for key in ("config", "route_set", "scenarios"):
-        if old.get(key) != plan.get(key):
-            diff = key
-            if key == "config":
-                diff = ", ".join(f"config.{k}: {old[key].get(k)!r} -> {v!r}"
-                                 for k, v in plan[key].items() if old[key].get(k) != v)
-            raise SystemExit(f"drivecot-generate: {out} holds a run planned differently "
-                             f"({diff}); use another --out or delete {path}")
+    if path.exists():
+        old = json.loads(path.read_text())
+        for key in ("config", "route_set", "scenarios"):
+            if old.get(key) != plan.get(key):
+                diff = key
+                if key == "config":
+                    diff = ", ".join(f"config.{k}: {old[key].get(k)!r} -> {v!r}"
+                                     for k, v in plan[key].items() if old[key].get(k) != v)
+                raise SystemExit(f"drivecot-generate: {out} holds a run planned differently "
+                                 f"({diff}); use another --out, or --overwrite to start it "
+                                 f"anew")
+        before = old.get("digests", plan["digests"])  # (older versions' plans have none)
+        stale = sorted(sid for sid, d in plan["digests"].items()
+                       if before.get(sid) != d and sid in recorded)
+        if stale:
+            raise SystemExit(f"drivecot-generate: {out}: scenario(s) {stale} changed in the "
+                             f"route file since they were recorded; use another --out, or "
+                             f"--overwrite to start it anew")
+        if old == plan:
+            return
+    write_json(path, plan)
+
+
+def _recorded(out: Path) -> set[str]:
+    """Ids of the scenarios whose rows the folder holds (packed shards and parts)."""
+    ids = set(done_parts(out))
+    if (out / MANIFEST).exists():
+        manifest = json.loads((out / MANIFEST).read_text())
+        ids |= {sid for sh in manifest["shards"] for sid in sh["scenarios"]}
+    return ids
+
+
+def _clear(out: Path) -> None:
+    """--overwrite: remove what drivecot-generate wrote in `out` (its parts, shards, meta and
+    the agent's feature cache of them); other files stay."""
+    for name in ("parts", "data", "meta", "cache"):
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
 
 
 def _calibration(cfg: GenerateConfig) -> dict:
@@ -145,7 +191,8 @@ def _finish(out: Path, jobs: list[ScenarioJob], cfg: GenerateConfig, failures: l
                           else ""}}
     write_json(out / INFO, info)
     write_json(out / MANIFEST, manifest)
-    remove_parts(out)
+    if not failures:  # with failures the parts stay, so that a rerun retries and repacks
+        remove_parts(out)
     ends = Counter(parts[i]["meta"]["termination"] for i in ids)
     return {"samples": manifest["total_rows"], "scenarios": len(ids),
             "terminations": dict(sorted(ends.items())),
@@ -157,23 +204,51 @@ def _finish(out: Path, jobs: list[ScenarioJob], cfg: GenerateConfig, failures: l
 
 def generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateConfig,
              workers: int = 2, backend: str = "process", address: str | None = None,
-             limit: int | None = None, stream: TextIO | None = None) -> dict:
-    """Generate (or resume) the dataset of these routes in `out`; returns the summary."""
+             limit: int | None = None, stream: TextIO | None = None,
+             overwrite: bool = False) -> dict:
+    """Generate (or resume) the dataset of these routes in `out`; returns the summary. One
+    run per folder at a time (dataset.lock); `overwrite` first removes what an earlier run
+    wrote there. A finished dataset with failed scenarios is resumed too: they are retried
+    and the shards packed again."""
     stream = stream or sys.stderr
     out = Path(out)
     if workers < 1:  # before anything is written
         raise ValueError(f"--workers {workers}: must be at least 1")
     if limit is not None and limit < 1:
         raise ValueError(f"--limit {limit}: must be at least 1 (the first N scenarios)")
+    try:
+        with writer_lock(out):
+            if overwrite:
+                _clear(out)
+            return _generate(routes, route_set, out, cfg, workers, backend, address, limit,
+                             stream)
+    except FolderBusy as e:
+        raise SystemExit(f"drivecot-generate: {e}") from None
+
+
+def _generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateConfig,
+              workers: int, backend: str, address: str | None, limit: int | None,
+              stream: TextIO) -> dict:
     jobs = plan_jobs(routes, route_set)[:limit]
     _check_plan(out, {"schema_version": SCHEMA_VERSION, "config": cfg.to_dict(),
-                      "route_set": route_set, "scenarios": [j.scenario_id for j in jobs]})
+                      "route_set": route_set, "scenarios": [j.scenario_id for j in jobs],
+                      "digests": _digests(jobs)}, _recorded(out))
     t0 = time.perf_counter()
     if (out / MANIFEST).exists():
-        remove_parts(out)  # a run killed after its manifest was written
-        manifest = json.loads((out / MANIFEST).read_text())
-        return {"out": str(out), "status": "complete already",
-                "samples": manifest["total_rows"], "shards": len(manifest["shards"])}
+        failures = json.loads((out / INFO).read_text()).get("failures", [])
+        if not failures:
+            remove_parts(out)  # a run killed after its manifest was written
+            manifest = json.loads((out / MANIFEST).read_text())
+            return {"out": str(out), "status": "complete already",
+                    "samples": manifest["total_rows"], "shards": len(manifest["shards"])}
+        if not (out / "parts").is_dir():
+            raise SystemExit(f"drivecot-generate: {out} has {len(failures)} failed scenario(s) "
+                             f"but not the parts to pack them with (written by an older "
+                             f"version); use --overwrite to generate it anew")
+        print(f"drivecot-generate: retrying the {len(failures)} failed scenario(s) of {out}",
+              file=stream)
+        (out / MANIFEST).unlink()  # unfinished until the retry has packed the shards again
+        shutil.rmtree(out / "data", ignore_errors=True)
     done = done_parts(out)
     todo = [j for j in jobs if j.scenario_id not in done]
     print(f"drivecot-generate: {len(jobs)} scenarios ({len(jobs) - len(todo)} done before), "
@@ -240,6 +315,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--round", type=int, default=None, help="DAgger round number (recorded)")
     ap.add_argument("--config", type=Path, default=None,
                     help="JSON file of GenerateConfig fields; the flags above override it")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="first remove what an earlier run wrote in --out (parts, shards, "
+                         "meta), e.g. after a change of config or routes")
     a = ap.parse_args(argv)
     try:
         base = GenerateConfig.from_file(a.config) if a.config else GenerateConfig()
@@ -256,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     limit = a.limit if a.limit is not None else (DEFAULT_LIMIT if a.routes is None else None)
     try:
         summary = generate(routes, route_set, a.out, cfg, a.workers, a.backend, a.address,
-                           limit)
+                           limit, overwrite=a.overwrite)
     except ValueError as e:
         ap.error(str(e))
     print(json.dumps(summary))

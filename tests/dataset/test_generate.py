@@ -167,6 +167,53 @@ def test_a_scenario_that_cannot_be_placed_is_recorded_with_its_reason(routes_xml
                                            "reason": row["left_out_reason"]}]
 
 
+def test_a_rerun_retries_failed_scenarios_with_the_route_file_fixed(routes_xml, tmp_path):
+    r0 = read_routes(routes_xml)[0]
+    x, y, z, yaw = r0.scenarios[0].trigger_point
+    bad = replace(r0.scenarios[0], trigger_point=(x, y, z, yaw + 180.0))
+    out = tmp_path / "ds"
+    first = generate([replace(r0, scenarios=[bad, *r0.scenarios[1:]])], "tiny", out, TINY,
+                     workers=1, limit=2, stream=io.StringIO())
+    assert len(first["failed"]) == 1 and first["scenarios"] == 1
+    log = io.StringIO()
+    again = generate([r0], "tiny", out, TINY, workers=1, limit=2, stream=log)  # file fixed
+    assert "retrying the 1 failed scenario(s)" in log.getvalue()
+    assert again["status"] == "complete" and again["failed"] == [] and again["scenarios"] == 2
+    assert not (out / "parts").exists()
+    generate([r0], "tiny", tmp_path / "fresh", TINY, workers=1, limit=2, stream=io.StringIO())
+
+    def shards(root):
+        return [sh["sha256"] for sh in json.loads((root / "meta/manifest.json").read_text())[
+            "shards"]]
+
+    assert shards(out) == shards(tmp_path / "fresh")  # as if it had never failed
+    assert generate([r0], "tiny", out, TINY, workers=1, limit=2,
+                    stream=io.StringIO())["status"] == "complete already"
+    s1 = r0.scenarios[1]  # a recorded scenario changed: its rows are stale
+    changed = replace(r0, scenarios=[r0.scenarios[0], replace(
+        s1, trigger_point=(*s1.trigger_point[:2], 1.0, s1.trigger_point[3])), *r0.scenarios[2:]])
+    with pytest.raises(SystemExit, match=r"changed in the route file since they were recorded"):
+        generate([changed], "tiny", out, TINY, workers=1, limit=2, stream=io.StringIO())
+    over = generate([changed], "tiny", out, TINY, workers=1, limit=2, stream=io.StringIO(),
+                    overwrite=True)
+    assert over["status"] == "complete" and over["new_samples"] == over["samples"]
+
+
+def test_one_writer_per_folder_and_a_dead_writer_leaves_no_lock(routes_xml, tmp_path):
+    out = tmp_path / "ds"
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from pathlib import Path; from dataset.lock import writer_lock\n"
+        "with writer_lock(Path(sys.argv[1])):\n    print('held', flush=True); time.sleep(60)"),
+        str(out)], stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parents[2])
+    assert holder.stdout.readline().strip() == "held"
+    with pytest.raises(SystemExit, match=f"being written by another run \\(pid {holder.pid}"):
+        tiny_dataset(out, routes_xml)
+    assert not (out / "meta").exists()  # refused before anything was written
+    holder.kill()  # as the OOM killer would: no clean-up runs
+    holder.wait()
+    assert tiny_dataset(out, routes_xml)["status"] == "complete"
+
+
 def test_resume_with_another_config_is_refused(tiny, routes_xml):
     out, _ = tiny
     with pytest.raises(SystemExit, match="jpeg_quality: 90 -> 50"):
