@@ -82,10 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = [json.loads(x) for x in log.read_text().splitlines()] if log.exists() else []
     done = {r["round"] for r in rows}
 
-    def run_eval(run: Path, out: Path) -> None:
-        if not (out / evaluate.SUMMARY_NAME).exists():
-            evaluate.main(["--agent", f"ckpt:{run / BEST_FILE}", "--routes", a.eval_routes,
-                           "--out", str(out), "--workers", str(a.workers)])
+    def run_eval(run: Path, out: Path) -> None:  # (it resumes: finished routes are kept)
+        evaluate.main(["--agent", f"ckpt:{run / BEST_FILE}", "--routes", a.eval_routes,
+                       "--out", str(out), "--workers", str(a.workers)])
 
     def record(row: dict) -> None:
         rows.append(row)

@@ -19,6 +19,12 @@ S + k, each a route of its own, "<route id>_rep<k>" (its folder and its results'
 the global scores are means over all of them (a route's DS moves by 10-20 points between world
 seeds, so one seed is a noisy measure of a driver).
 
+Resume: DIR/plan.json records what was asked (agent, its config, seed, repetitions, the
+routes' digest, the job options); a rerun with the same arguments keeps every route that has
+its routes/<id>/outcome.json (written last) and runs the rest (crashed ones again), and one
+planned differently is refused, naming the field. summary.json is rewritten as routes finish,
+with "incomplete": {"done", "planned"} until the last one.
+
 The expert in shadow (expert.shadow, off with --no-shadow): a driver that exposes a CoT
 (`last_cot`, e.g. ckpt:) drives while the expert steps beside it on the same world; every
 tick its CoT is compared with the expert's, per binary head, at rest and moving. Each route
@@ -35,12 +41,14 @@ to its setup), "module:Class" a Driver class or a leaderboard-style agent class,
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from dataset.backends import BACKENDS, run_all
+from dataset.shards import atomic_write
 from expert.shadow import HeadAgreement, ShadowExpert, merge
 from scenarios.agent_driver import AgentDriver
 from scenarios.criteria import CRASHED, CriteriaConfig
@@ -53,12 +61,14 @@ from scenarios.evaluation import (
     validate_eval_summary,
 )
 from scenarios.metrics import route_results
-from scenarios.route_file import RouteSpec, read_routes
+from scenarios.route_file import RouteSpec, read_routes, routes_to_xml
 from scenarios.route_sets import SPLITS, builtin_routes
 from scenarios.runner import DRIVERS, RESULTS_NAME, run_spec
 
 SUMMARY_NAME = "summary.json"
 ON_POLICY_NAME = "cot_on_policy.json"
+OUTCOME_NAME = "outcome.json"  # a route's outcome, written last: the route is done
+PLAN_NAME = "plan.json"
 TABLE_NAME = "summary.md"
 VIDEO_NAME = "run.mp4"
 
@@ -115,7 +125,28 @@ def run_eval_job(job: EvalJob) -> RouteOutcome:
     if agreement is not None:
         (out / ON_POLICY_NAME).write_text(json.dumps(agreement.to_dict(), indent=1))
         outcome = replace(outcome, cot_on_policy=agreement.to_dict())
+    _keep(outcome, out)
     return outcome
+
+
+def _keep(outcome: RouteOutcome, route_dir: Path) -> None:
+    """Write the route's outcome (routes/<id>/outcome.json, last: the route is done)."""
+    d = {"results": outcome.results_path, "scenario_types": list(outcome.scenario_types),
+         "infraction_scenarios": list(outcome.infraction_scenarios),
+         "cot_on_policy": outcome.cot_on_policy}
+    with atomic_write(route_dir / OUTCOME_NAME) as tmp:
+        tmp.write_text(json.dumps(d, indent=1))
+
+
+def _kept(out: Path, route_id: str) -> RouteOutcome | None:
+    """The outcome of a route an earlier run of this evaluation finished, None if none."""
+    path = out / "routes" / route_id / OUTCOME_NAME
+    if not path.exists():
+        return None
+    d = json.loads(path.read_text())
+    results = json.loads((out / d["results"]).read_text())
+    return RouteOutcome(results, tuple(d["scenario_types"]), tuple(d["infraction_scenarios"]),
+                        d["results"], d["cot_on_policy"])
 
 
 def crashed_outcome(job: EvalJob) -> RouteOutcome:
@@ -132,6 +163,23 @@ def crashed_outcome(job: EvalJob) -> RouteOutcome:
     return RouteOutcome(results, (), (), str(rel))
 
 
+def _check_plan(out: Path, plan: dict) -> None:
+    """Record the evaluation's plan; refuse to resume one planned differently, naming the
+    field (as drivecot-generate does)."""
+    path = out / PLAN_NAME
+    plan = json.loads(json.dumps(plan))
+    if path.exists():
+        old = json.loads(path.read_text())
+        diff = [k for k in sorted(set(old) | set(plan)) if old.get(k) != plan.get(k)]
+        if diff:
+            k = diff[0]
+            raise SystemExit(f"drivecot-eval: {out} holds an evaluation planned differently "
+                             f"({k}: {old.get(k)!r} -> {plan.get(k)!r}); use another --out")
+        return
+    with atomic_write(path) as tmp:
+        tmp.write_text(json.dumps(plan, indent=1))
+
+
 def load_routes(source: str) -> list[RouteSpec]:
     """A built-in route set (scenarios.route_sets.SPLITS) or a route file's routes."""
     if source in SPLITS:
@@ -144,23 +192,54 @@ def load_routes(source: str) -> list[RouteSpec]:
 
 def evaluate(specs: list[RouteSpec], agent: str, out: Path, routes_source: str,
              workers: int = 1, backend: str = "process", address: str | None = None,
-             agent_config: str = "", stream=sys.stderr, seed: int = 0, repetitions: int = 1,
+             agent_config: str = "", stream=None, seed: int = 0, repetitions: int = 1,
              **job_kw) -> dict:
     """Evaluate `agent` on `specs`, each `repetitions` times (module docstring); returns the
     summary (also written)."""
     if repetitions < 1:
         raise ValueError(f"--repetitions {repetitions}: must be at least 1")
+    stream = stream or sys.stderr
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     jobs = [EvalJob(s, agent, agent_config, str(out), seed=seed + k,
                     repetition=k if repetitions > 1 else None, **job_kw)
             for s in specs for k in range(repetitions)]
+    _check_plan(out, {"agent": agent, "agent_config": agent_config, "seed": seed,
+                      "repetitions": repetitions, "routes_source": routes_source,
+                      "routes": hashlib.sha256(routes_to_xml(specs).encode()).hexdigest(),
+                      **{k: job_kw[k] for k in sorted(job_kw) if k not in ("video",
+                                                                            "video_every")}})
     done: dict[str, RouteOutcome] = {}
+    for j in jobs:  # finished by an earlier run of this evaluation: kept, not run again
+        kept = _kept(out, j.route_id)
+        if kept is not None and kept.results["termination"] != CRASHED:
+            done[j.route_id] = kept
     failed: list[tuple[str, str]] = []
+    order = [j.route_id for j in jobs]
+
+    def write_summary(incomplete: bool) -> dict:
+        outcomes = [done[i] for i in order if i in done]
+        summary = eval_summary(outcomes, agent, routes_source, seed,
+                               sorted(failed, key=lambda f: order.index(f[0])), repetitions)
+        on_policy = [o.cot_on_policy for o in outcomes if o.cot_on_policy is not None]
+        if on_policy:
+            summary["cot_on_policy"] = merge(on_policy)
+        if incomplete:
+            summary["incomplete"] = {"done": len(done), "planned": len(jobs)}
+        validate_eval_summary(summary)
+        with atomic_write(out / SUMMARY_NAME) as tmp:
+            tmp.write_text(json.dumps(summary, indent=1))
+        with atomic_write(out / TABLE_NAME) as tmp:
+            tmp.write_text(summary_markdown(summary))
+        return summary
+
     reps = f" x {repetitions} repetitions" if repetitions > 1 else ""
     print(f"drivecot-eval: {agent} on {len(specs)} routes of {routes_source}{reps}, {workers} "
-          f"worker(s), backend {backend} -> {out}", file=stream)
-    for job, outcome, err in run_all(run_eval_job, jobs, workers, backend, address):
+          f"worker(s), backend {backend} -> {out}"
+          + (f"; {len(done)} done before" if done else ""), file=stream)
+    write_summary(incomplete=True)
+    todo = [j for j in jobs if j.route_id not in done]
+    for job, outcome, err in run_all(run_eval_job, todo, workers, backend, address):
         rid = job.route_id
         if err is not None:
             failed.append((rid, err))
@@ -170,19 +249,9 @@ def evaluate(specs: list[RouteSpec], agent: str, out: Path, routes_source: str,
         done[rid] = outcome
         s = outcome.results["scores"]
         print(f"drivecot-eval: {rid} DS {s['DS']:.1f} RC {s['RC']:.1f} IS {s['IS']:.3f} "
-              f"{outcome.results['termination']} ({len(done) + len(failed)}/{len(jobs)})",
-              file=stream)
-    order = [j.route_id for j in jobs]
-    outcomes = [done[i] for i in order if i in done]
-    summary = eval_summary(outcomes, agent, routes_source, seed,
-                           sorted(failed, key=lambda f: order.index(f[0])), repetitions)
-    on_policy = [o.cot_on_policy for o in outcomes if o.cot_on_policy is not None]
-    if on_policy:
-        summary["cot_on_policy"] = merge(on_policy)
-    validate_eval_summary(summary)
-    (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=1))
-    (out / TABLE_NAME).write_text(summary_markdown(summary))
-    return summary
+              f"{outcome.results['termination']} ({len(done)}/{len(jobs)})", file=stream)
+        write_summary(incomplete=len(done) < len(jobs))
+    return write_summary(incomplete=False)
 
 
 def main(argv: list[str] | None = None) -> int:

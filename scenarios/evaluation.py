@@ -26,8 +26,9 @@ Summary (`eval_summary`, `validate_eval_summary`; summary.json of drivecot-eval)
                      routes, "infraction_counts": {kind: n attributed to it} (every kind)}},
   "unattributed_infraction_counts": {kind: n} (every kind),
   "failed": [{"route_id", "error"}],         # routes whose job raised (why they crashed)
-  "scenarios_left_out": [{"route_id", "name", "type", "reason"}]  # scenarios of the routes
+  "scenarios_left_out": [{"route_id", "name", "type", "reason"}], # scenarios of the routes
                                              # that could not be placed (results.json's)
+  "incomplete": {"done": int, "planned": int} # only while routes are still to run
 }
 """
 
@@ -155,7 +156,7 @@ def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: s
 _TOP = {"schema": str, "driver": str, "routes_source": str, "seed": int, "repetitions": int,
         "global": dict, "routes": list, "scenario_types": dict,
         "unattributed_infraction_counts": dict, "failed": list}
-_OPTIONAL = {"cot_on_policy": dict, LEFT_OUT_KEY: list}
+_OPTIONAL = {"cot_on_policy": dict, LEFT_OUT_KEY: list, "incomplete": dict}
 _ROUTE = {"route_id": str, "town": str, "DS": float, "RC": float, "IS": float,
           "termination": str, "km_driven": float, "duration_s": float, "wall_s": float,
           "scenario_types": list, "infraction_counts": dict, "infractions": list,
@@ -252,7 +253,10 @@ def summary_markdown(d: dict) -> str:
     """The summary as markdown tables: global DS / RC / IS, per route, infractions per km by
     kind, per scenario type."""
     g = d["global"]
+    partial = d.get("incomplete")
     lines = [f"# Closed-loop evaluation: `{d['driver']}` on `{d['routes_source']}`", "",
+             *([f"**Incomplete: {partial['done']} of {partial['planned']} routes done; the "
+                f"scores are of those.**", ""] if partial else []),
              f"{g['n_routes']} routes, {g['km_driven']:.2f} km, {g['duration_s']:.0f} simulated "
              f"s, {_seeds_text(d)}; failed: {len(d['failed'])}.", "",
              *_table(("DS", "RC", "IS"), [(g["DS"], g["RC"], g["IS"])]), "", "## Routes", "",

@@ -281,6 +281,52 @@ def test_a_failing_route_is_listed_and_sets_the_exit_status(routes_xml, tmp_path
     assert crashed["termination"] == "crashed" and crashed["scores"]["DS"] == 0.0
 
 
+def test_a_rerun_resumes_keeping_finished_routes_and_refuses_another_plan(idm_eval, routes_xml,
+                                                                           tmp_path, capfd):
+    import shutil
+
+    out = tmp_path / "resumed"
+    shutil.copytree(idm_eval, out)
+    (out / "routes/r1/outcome.json").unlink()  # as if the run had stopped inside r1
+    kept = (out / "routes/r0/results.json").stat().st_mtime_ns
+    assert ev.main(["--agent", "idm", "--routes", str(routes_xml), "--out", str(out),
+                    *ARGS]) == 0
+    assert "1 done before" in capfd.readouterr().err
+    assert (out / "routes/r0/results.json").stat().st_mtime_ns == kept  # not run again
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (idm_eval, out))
+    assert "incomplete" not in b
+    assert [(r["route_id"], r["DS"], r["RC"]) for r in a["routes"]] == \
+        [(r["route_id"], r["DS"], r["RC"]) for r in b["routes"]]
+    with pytest.raises(SystemExit, match=r"planned differently \(seed: 0 -> 5\)"):
+        ev.main(["--agent", "idm", "--routes", str(routes_xml), "--out", str(out), "--seed",
+                 "5", *ARGS])
+
+
+class Interrupted(IDMDriver):
+    """An IDM driver whose second route is interrupted (Ctrl-C) after a second."""
+
+    routes = 0  # routes started in this process
+
+    def reset(self, world_map, route):
+        Interrupted.routes += 1
+        super().reset(world_map, route)
+
+    def step(self, world):
+        if world.t > 1.0 and Interrupted.routes >= 2:
+            raise KeyboardInterrupt
+        return super().step(world)
+
+
+def test_an_interrupted_evaluation_leaves_a_summary_marked_incomplete(routes_xml, tmp_path):
+    out = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        ev.main(["--agent", "tests.scenarios.test_evaluate:Interrupted", "--routes",
+                 str(routes_xml), "--out", str(out), *ARGS])
+    s = json.loads((out / "summary.json").read_text())
+    assert s["incomplete"] == {"done": 1, "planned": 2} and s["global"]["routes"] == ["r0"]
+    assert "Incomplete: 1 of 2 routes done" in (out / "summary.md").read_text()
+
+
 class Exploding(IDMDriver):
     """An IDM driver whose step raises after a second."""
 
