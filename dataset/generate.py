@@ -290,7 +290,7 @@ def _generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateC
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="drivecot-generate", description=__doc__.split("\n")[0],
+    ap = argparse.ArgumentParser(prog="drivecot-generate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--routes", default=None,
                     help="a route file or a built-in set (train / val / test); default: the "

@@ -192,7 +192,8 @@ def write_plots(out: Path, summary: dict) -> list[Path]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: write the charts and summary of dataset DIR to OUT and print the summary."""
-    p = argparse.ArgumentParser(prog="drivecot-stats", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="drivecot-stats", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dir", type=Path, help="dataset folder (holds meta/ and data/)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default DIR/stats)")
     a = p.parse_args(argv)
