@@ -17,6 +17,8 @@ lock held by one of its threads (Ray's, gRPC's) at the fork hangs the worker.
 from __future__ import annotations
 
 import os
+import threading
+import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Hashable, Iterable, Iterator
@@ -42,12 +44,27 @@ def _start_method(fn: Callable) -> BaseContext:
     return ctx
 
 
-def _init_worker() -> None:
-    """One thread per worker for OpenCV and BLAS: the pool is the parallelism."""
+ORPHAN_POLL_S = 1.0  # how often a worker checks that the process that started it is alive
+
+
+def _init_worker(owner: int) -> None:
+    """One thread per worker for OpenCV and BLAS: the pool is the parallelism. A daemon
+    thread ends the worker once `owner` (the pid of the process that made the pool) is gone,
+    however it died (kill -9, the OOM killer): no orphan keeps simulating."""
     import cv2
 
     cv2.setNumThreads(1)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    threading.Thread(target=_watch_owner, args=(owner,), daemon=True).start()
+
+
+def _watch_owner(owner: int) -> None:
+    while True:
+        time.sleep(ORPHAN_POLL_S)
+        try:
+            os.kill(owner, 0)
+        except ProcessLookupError:
+            os._exit(1)
 
 
 def _guarded(fn: Callable, item: Any) -> tuple[Any, str | None]:
@@ -86,6 +103,11 @@ class Affinity:
         """`worker` ran an item of `item_group`."""
         self.ran.setdefault(worker, set()).add(item_group)
 
+    def put_back(self, item: Any, group: Group | None) -> None:
+        """Queue `item` again, first of its group."""
+        key = id(item) if group is None else group(item)
+        self.left.setdefault(key, deque()).appendleft(item)
+
     def take(self, worker: int | None) -> tuple[Hashable, Any]:
         """(group, item) for `worker` (None: a worker not known yet) to run next."""
         ran = self.ran.get(worker, set())
@@ -110,9 +132,26 @@ def _inline(fn: Callable, items: Iterable) -> Iterator[Outcome]:
 
 def _process(fn: Callable, items: Iterable, workers: int, group: Group | None
              ) -> Iterator[Outcome]:
+    """The pool (module docstring). A worker that dies (killed, out of memory) breaks the
+    pool: a new one takes over, and the items that were running then are run once more
+    (which of them killed it is unknown); one that dies again comes back as failed."""
     plan = Affinity(items, group)
-    with ProcessPoolExecutor(workers, mp_context=_start_method(fn),
-                             initializer=_init_worker) as pool:
+    tries: dict[int, int] = {}  # id(item) -> runs lost with a dead worker
+    while plan:
+        lost = yield from _pool_run(fn, plan, workers)
+        for item in lost:
+            tries[id(item)] = tries.get(id(item), 0) + 1
+            if tries[id(item)] > 1:
+                yield item, None, "worker process died twice while running it"
+            else:
+                plan.put_back(item, group)
+
+
+def _pool_run(fn: Callable, plan: Affinity, workers: int) -> Iterator[Outcome]:
+    """Run `plan` on one pool until it is done (returns []) or the pool breaks (returns the
+    items that were running; the rest stay in `plan`)."""
+    with ProcessPoolExecutor(workers, mp_context=_start_method(fn), initializer=_init_worker,
+                             initargs=(os.getpid(),)) as pool:
         running: dict[Future, tuple[Hashable, Any]] = {}  # future -> (group, item)
 
         def submit(worker: int | None) -> None:
@@ -127,15 +166,13 @@ def _process(fn: Callable, items: Iterable, workers: int, group: Group | None
                 key, item = running.pop(fut)
                 try:
                     worker, result, err = fut.result()
-                except BrokenProcessPool as e:  # a worker died (killed, out of memory)
-                    lost = [item, *(it for _, it in running.values()), *plan.pending()]
-                    for it in lost:
-                        yield it, None, f"worker process died: {e}"
-                    return
+                except BrokenProcessPool:  # a worker died: every running future is lost
+                    return [item, *(it for _, it in running.values())]
                 plan.done(worker, key)
                 if plan:  # the worker that finished is the one free to take the next item
                     submit(worker)
                 yield item, result, err
+    return []
 
 
 def _ray(fn: Callable, items: Iterable, workers: int, address: str | None) -> Iterator[Outcome]:

@@ -5,6 +5,12 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import subprocess
+import sys
+import time
+from functools import partial
+from pathlib import Path
 
 import pytest
 
@@ -68,3 +74,58 @@ def test_ray_backend_gives_the_same_dataset(tiny, routes_xml, tmp_path):
     a = json.loads((out / "meta/manifest.json").read_text())
     b = json.loads((tmp_path / "ray/meta/manifest.json").read_text())
     assert a == b
+
+
+def _die_once(x: int, marker: str) -> int:
+    """Kills its worker the first time it runs item 2 (then, with `marker` "always", always)."""
+    m = Path(marker)
+    if x == 2 and (marker.endswith("always") or not m.exists()):
+        m.touch()
+        os._exit(1)
+    return x * x
+
+
+def test_a_dead_worker_s_items_are_rerun_once_in_a_new_pool(tmp_path):
+    out = {item: (res, err) for item, res, err in
+           run_all(partial(_die_once, marker=str(tmp_path / "once")), range(6), 2, "process")}
+    assert out == {i: (i * i, None) for i in range(6)}  # nothing lost, nothing twice
+    out = {item: (res, err) for item, res, err in
+           run_all(partial(_die_once, marker=str(tmp_path / "always")), range(6), 2, "process")}
+    assert out[2][0] is None and "died twice" in out[2][1]
+    assert all(out[i] == (i * i, None) for i in (0, 1, 3, 4, 5))
+
+
+def test_workers_end_when_the_process_that_started_them_is_killed(tmp_path):
+    script = (
+        "import os, sys, time\n"
+        "from dataset.backends import run_all\n"
+        "from tests.dataset.test_backends import _sleep_forever\n"
+        "for _ in run_all(_sleep_forever, [sys.argv[1] + '/a', sys.argv[1] + '/b'], 2):\n"
+        "    pass\n")
+    main = subprocess.Popen([sys.executable, "-c", script, str(tmp_path)],
+                            cwd=Path(__file__).parents[2])
+    deadline = time.monotonic() + 60
+    while len(list(tmp_path.glob("*.pid"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    pids = [int(p.read_text()) for p in tmp_path.glob("*.pid")]
+    assert len(pids) == 2
+    main.kill()  # as the OOM killer would: the pool gets no chance to shut down
+    main.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in pids)
+
+
+def _sleep_forever(path: str) -> None:
+    Path(path + ".pid").write_text(str(os.getpid()))
+    time.sleep(600)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:  # a zombie waiting for its parent counts as ended
+        return f.read().split(") ")[1][0] != "Z"
