@@ -103,11 +103,6 @@ class Affinity:
         """`worker` ran an item of `item_group`."""
         self.ran.setdefault(worker, set()).add(item_group)
 
-    def put_back(self, item: Any, group: Group | None) -> None:
-        """Queue `item` again, first of its group."""
-        key = id(item) if group is None else group(item)
-        self.left.setdefault(key, deque()).appendleft(item)
-
     def take(self, worker: int | None) -> tuple[Hashable, Any]:
         """(group, item) for `worker` (None: a worker not known yet) to run next."""
         ran = self.ran.get(worker, set())
@@ -130,21 +125,20 @@ def _inline(fn: Callable, items: Iterable) -> Iterator[Outcome]:
         yield (item, *_guarded(fn, item))
 
 
-def _process(fn: Callable, items: Iterable, workers: int, group: Group | None
-             ) -> Iterator[Outcome]:
+def _process(fn: Callable, items: Iterable, workers: int, group: Group | None,
+             retry: bool = True) -> Iterator[Outcome]:
     """The pool (module docstring). A worker that dies (killed, out of memory) breaks the
-    pool: a new one takes over, and the items that were running then are run once more
-    (which of them killed it is unknown); one that dies again comes back as failed."""
+    pool and loses every item running then; which of them killed it is unknown, so they are
+    rerun one at a time in a pool of one worker (`retry`): the innocent finish, and one that
+    kills its worker again comes back as failed. The other items go on in a new pool."""
     plan = Affinity(items, group)
-    tries: dict[int, int] = {}  # id(item) -> runs lost with a dead worker
     while plan:
         lost = yield from _pool_run(fn, plan, workers)
-        for item in lost:
-            tries[id(item)] = tries.get(id(item), 0) + 1
-            if tries[id(item)] > 1:
+        if retry:
+            yield from _process(fn, lost, 1, None, retry=False)
+        else:
+            for item in lost:
                 yield item, None, "worker process died twice while running it"
-            else:
-                plan.put_back(item, group)
 
 
 def _pool_run(fn: Callable, plan: Affinity, workers: int) -> Iterator[Outcome]:
