@@ -11,9 +11,12 @@ DIR/routes/<route id>/results.json (scenarios.metrics' schema) and run_log.npz, 
 with --video (scenarios.replay.render_video: top-down view, front camera and the CoT decision
 when the driver gives one). Then DIR/summary.json (scenarios.evaluation's schema: global means,
 infractions per km by kind, per route, per scenario type) and DIR/summary.md (the tables). A
-route whose job raises is listed under "failed", makes the exit status 1 and still counts in
-the global means, as the leaderboard divides by every planned route: termination "crashed",
-RC 0, DS 0 (`crashed_outcome`). As the
+route whose job raises (the simulation failed) is listed under "failed", makes the exit
+status 1 and still counts in the global means, as the leaderboard divides by every planned
+route: termination "crashed", RC 0, DS 0 (`crashed_outcome`). A driver that raises, or whose
+set-up or step outlasts --timeout (the leaderboard's watchdog, default 300 s), ends its route
+as the leaderboard ends an agent that crashed: termination "agent_crashed", scored on what it
+drove until then, its error in results.json's "failure_message"; the exit status is 1. As the
 leaderboard's --repetitions: with N > 1 every route runs N times, repetition k with world seed
 S + k, each a route of its own, "<route id>_rep<k>" (its folder and its results' route_id), and
 the global scores are means over all of them (a route's DS moves by 10-20 points between world
@@ -51,7 +54,8 @@ from dataset.backends import BACKENDS, run_all
 from dataset.shards import atomic_write
 from expert.shadow import HeadAgreement, ShadowExpert, merge
 from scenarios.agent_driver import AgentDriver
-from scenarios.criteria import CRASHED, CriteriaConfig
+from scenarios.criteria import AGENT_CRASHED, CRASHED, CriteriaConfig
+from scenarios.deadline import LEADERBOARD_TIMEOUT_S
 from scenarios.driver_spec import DriverSpecError, make_eval_driver
 from scenarios.evaluation import (
     RouteOutcome,
@@ -89,6 +93,7 @@ class EvalJob:
     video: bool = False
     video_every: int = 2
     repetition: int | None = None  # k of "<route id>_rep<k>"; None: the only run
+    timeout_s: float = LEADERBOARD_TIMEOUT_S  # the watchdog on the driver's set-up and steps
     shadow: bool = True  # the expert in shadow of a CoT driver: per-head on-policy agreement
 
     @property
@@ -112,7 +117,8 @@ def run_eval_job(job: EvalJob) -> RouteOutcome:
         res = run_spec(job.spec, driver, job.seed, out, vehicles=job.vehicles,
                        pedestrians=job.pedestrians,
                        criteria_config=CriteriaConfig(blocked_s=job.blocked_s), max_s=job.max_s,
-                       driver_name=job.agent, on_step=activity, route_id=job.route_id)
+                       driver_name=job.agent, on_step=activity, route_id=job.route_id,
+                       driver_timeout_s=job.timeout_s)
     finally:
         destroy = getattr(driver, "destroy", None)
         if callable(destroy):
@@ -276,6 +282,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--blocked-s", type=float, default=180.0,
                     help="end a route after the ego stood this long (s)")
     ap.add_argument("--max-s", type=float, default=None, help="cap on simulated s per route")
+    ap.add_argument("--timeout", type=float, default=LEADERBOARD_TIMEOUT_S,
+                    help="the leaderboard's --timeout: a driver whose set-up or step takes "
+                         "longer (wall s) ends its route as an agent crash (0: no watchdog)")
     ap.add_argument("--video", action="store_true", help="write routes/<id>/run.mp4")
     ap.add_argument("--video-every", type=int, default=2, help="video: every N-th tick")
     ap.add_argument("--no-shadow", action="store_true",
@@ -304,12 +313,14 @@ def main(argv: list[str] | None = None) -> int:
                        a.agent_config, seed=a.seed, repetitions=a.repetitions,
                        vehicles=a.vehicles,
                        pedestrians=a.pedestrians, blocked_s=a.blocked_s, max_s=a.max_s,
-                       video=a.video, video_every=a.video_every, shadow=not a.no_shadow)
+                       video=a.video, video_every=a.video_every, shadow=not a.no_shadow,
+                       timeout_s=a.timeout)
     g = summary["global"]
     print(json.dumps({"out": str(a.out), "summary": str(a.out / SUMMARY_NAME),
                       "n_routes": g["n_routes"], "DS": g["DS"], "RC": g["RC"], "IS": g["IS"],
                       "failed": [f["route_id"] for f in summary["failed"]]}))
-    return 1 if summary["failed"] else 0
+    crashed = summary["global"]["terminations"].get(AGENT_CRASHED, 0)
+    return 1 if summary["failed"] or crashed else 0
 
 
 if __name__ == "__main__":

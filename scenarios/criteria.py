@@ -91,9 +91,10 @@ INFRACTION_KINDS: tuple[str, ...] = (
 # termination reasons (RunResult.termination / results.json "termination")
 COMPLETED = "completed"
 MAX_TIME = "max_time"
-CRASHED = "crashed"  # the route's run raised (the driver or the simulation): no criteria ran
+AGENT_CRASHED = "agent_crashed"  # the driver raised or timed out: scored on what it drove
+CRASHED = "crashed"  # the route's run itself raised (the simulation): no criteria ran
 TERMINATIONS: tuple[str, ...] = (COMPLETED, ROUTE_DEVIATION, VEHICLE_BLOCKED, ROUTE_TIMEOUT,
-                                 MAX_TIME, CRASHED)
+                                 MAX_TIME, AGENT_CRASHED, CRASHED)
 
 
 @dataclass(frozen=True)

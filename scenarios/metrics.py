@@ -25,8 +25,9 @@ results.json (one per route; `validate_results` checks it; SCHEMA names the vers
   "duration_s": float (simulated s), "wall_s": float, "ticks": int,
   "route_length_m": float, "km_driven": float,
   "infractions_per_km": {kind: float},         # counts / max(km_driven, 0.001)
-  "scenarios_left_out": [{"name": str, "type": str, "reason": str}]
+  "scenarios_left_out": [{"name": str, "type": str, "reason": str}],
                             # scenarios of the route that could not be placed (optional key)
+  "failure_message": str    # why the driver failed (termination agent_crashed; optional)
 }
 summary (`summarize`):
 {"schema": "drivecot.summary/1", "n_routes": int, "DS": mean, "RC": mean, "IS": mean,
@@ -100,9 +101,10 @@ def route_scores(infractions: Sequence[Infraction], rc: float, completed: bool) 
 def route_results(route_id: str, town: str, seed: int, driver: str,
                   infractions: Sequence[Infraction], rc: float, termination: str,
                   duration_s: float, wall_s: float, ticks: int, route_length_m: float,
-                  driven_m: float, left_out: Sequence[dict] = ()) -> dict:
+                  driven_m: float, left_out: Sequence[dict] = (), failure: str = "") -> dict:
     """The results.json object of one route (schema in the module docstring); left_out: the
-    scenarios that could not be placed, {"name", "type", "reason"} each."""
+    scenarios that could not be placed, {"name", "type", "reason"} each; failure: why the
+    driver failed (termination agent_crashed), as the leaderboard's crash message."""
     completed = termination == "completed"
     s = route_scores(infractions, rc, completed)
     km = driven_m / 1000.0
@@ -118,6 +120,7 @@ def route_results(route_id: str, town: str, seed: int, driver: str,
         "km_driven": round(km, 6),
         "infractions_per_km": {k: n / max(km, MIN_KM) for k, n in s["infraction_counts"].items()},
         "scenarios_left_out": [dict(x) for x in left_out],
+        **({FAILURE_KEY: str(failure)} if failure else {}),
     }
 
 
@@ -128,6 +131,7 @@ _TOP = {"schema": str, "route_id": str, "town": str, "seed": int, "driver": str,
         "infractions_per_km": dict}
 _INF = {"kind": str, "t_s": float, "xy": list, "actors": list, "detail": str}
 LEFT_OUT_KEY = "scenarios_left_out"
+FAILURE_KEY = "failure_message"
 _LEFT_OUT = ("name", "type", "reason")
 
 
@@ -145,9 +149,11 @@ def validate_results(d: dict) -> None:
         if k not in d:
             raise ValueError(f"results: missing key {k!r}")
         _check_type(k, d[k], t)
-    extra = set(d) - set(_TOP) - {LEFT_OUT_KEY}
+    extra = set(d) - set(_TOP) - {LEFT_OUT_KEY, FAILURE_KEY}
     if extra:
         raise ValueError(f"results: unknown keys {sorted(extra)}")
+    if not isinstance(d.get(FAILURE_KEY, ""), str):
+        raise ValueError(f"results: {FAILURE_KEY} = {d[FAILURE_KEY]!r} must be a string")
     for i, x in enumerate(d.get(LEFT_OUT_KEY, [])):
         if not isinstance(x, dict) or set(x) != set(_LEFT_OUT) or not all(
                 isinstance(x[k], str) for k in _LEFT_OUT):

@@ -56,7 +56,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from scenarios.criteria import MAX_TIME, Criteria, CriteriaConfig, Infraction
+from scenarios.criteria import AGENT_CRASHED, MAX_TIME, Criteria, CriteriaConfig, Infraction
+from scenarios.deadline import LEADERBOARD_TIMEOUT_S, Watchdog
 from scenarios.metrics import route_results
 from sim.config import SUB_CONFIGS, WorldConfig
 from sim.follower import RouteFollower
@@ -226,7 +227,8 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
               world: World | None = None, driver_name: str | None = None,
               weathers: Keyframes | None = None,
               on_step: StepHook | None = None, start_speed: float = 0.0,
-              left_out: Sequence[dict] = ()) -> RunResult:
+              left_out: Sequence[dict] = (),
+              driver_timeout_s: float | None = LEADERBOARD_TIMEOUT_S) -> RunResult:
     """Run `route` with `driver` from `seed` (tick order in the module docstring).
 
     max_s: a hard cap on simulated time (s; termination "max_time"), on top of the route
@@ -240,7 +242,10 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     (m/s, along its heading; 0 when a scenario places the ego). left_out: scenarios of the
     route already left out before the run ({"name", "type", "reason"}: `route_scenarios`);
     those that cannot be placed in the world join them, in results.json's
-    "scenarios_left_out" (and on stderr)."""
+    "scenarios_left_out" (and on stderr). driver_timeout_s: the watchdog on the driver's reset
+    and each step (scenarios.deadline; None: none). A driver that raises or times out ends
+    the route as the leaderboard ends an agent that crashed: termination "agent_crashed",
+    scored on what it drove so far, the error in results.json's "failure_message"."""
     t_wall = time.perf_counter()
     left_out = list(left_out)
 
@@ -273,7 +278,22 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
             leave_out(sc, e)
     scenarios = kept
     noise_rng = np.random.default_rng(seed)
-    driver.reset(world.map, route)
+    watchdog = Watchdog(driver_timeout_s)
+    failure = ""  # why the driver failed, as the leaderboard's crash message
+
+    def driver_failed(e: Exception) -> str:
+        nonlocal failure
+        failure = f"{type(e).__name__}: {e}"
+        print(f"drivecot-run: route {route_id}: the driver failed at t = {world.t:.2f} s: "
+              f"{failure}", file=sys.stderr)
+        return AGENT_CRASHED
+
+    reason = ""
+    try:
+        with watchdog.watch("the driver's reset (its set-up)"):
+            driver.reset(world.map, route)
+    except Exception as e:  # an agent that cannot be set up: scored, as the leaderboard does
+        reason = driver_failed(e)
     crit = Criteria.build(world, route, scenarios, criteria_config)
     keyframes = sorted(weathers or (), key=lambda f: f[0])
 
@@ -286,14 +306,18 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     rec.snap(world, crit.progress.rc_pct)
     controls: list[tuple[float, float, float]] = []
     decisions: list[str] = []
-    reason = ""
     while not reason:
         if max_s is not None and world.t >= max_s - 1e-9:
             reason = MAX_TIME
             break
         for sc in scenarios:
             sc.tick(world)
-        throttle, steer, brake = (float(v) for v in driver.step(world))
+        try:
+            with watchdog.watch("the driver's step"):
+                throttle, steer, brake = (float(v) for v in driver.step(world))
+        except Exception as e:  # the agent crashed or timed out: the route ends, scored
+            reason = driver_failed(e)
+            break
         for sc in scenarios:  # ControlLoss perturbs the ego's controls
             noise = getattr(sc, "control_noise", None)
             if noise is not None:
@@ -309,12 +333,13 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
         reason = crit.update(world, events)
         follow_weather()
         rec.snap(world, crit.progress.rc_pct)
+    watchdog.close()
     crit.finish(world)
     infractions = crit.infractions
     name = driver_name or getattr(driver, "name", type(driver).__name__)
     results = route_results(route_id, town, seed, name, infractions, crit.progress.rc_pct,
                             reason, world.t, time.perf_counter() - t_wall, len(controls),
-                            crit.progress.length_m, crit.progress.driven_m, left_out)
+                            crit.progress.length_m, crit.progress.driven_m, left_out, failure)
     log_path = results_path = None
     if out_dir is not None:
         out = Path(out_dir)
@@ -381,7 +406,8 @@ def run_spec(spec, driver: Driver, seed: int = 0, out_dir: Path | str | None = N
              vehicles: int = 30, pedestrians: int = 15, weather: str | None = None,
              criteria_config: CriteriaConfig | None = None, max_s: float | None = None,
              driver_name: str | None = None, on_step: StepHook | None = None,
-             route_id: str | None = None) -> RunResult:
+             route_id: str | None = None,
+             driver_timeout_s: float | None = LEADERBOARD_TIMEOUT_S) -> RunResult:
     """Run one route of a route file (a scenarios.route_file.RouteSpec) with `driver`: its
     town with `vehicles` / `pedestrians` of background traffic, its dense route, the scenarios
     whose triggers lie on it (`route_scenarios`) and its weather keyframes unless `weather`
@@ -402,7 +428,7 @@ def run_spec(spec, driver: Driver, seed: int = 0, out_dir: Path | str | None = N
                      criteria_config=criteria_config,
                      route_id=str(spec.id) if route_id is None else route_id, town=str(spec.town),
                      out_dir=out_dir, world=world, driver_name=driver_name, weathers=keyframes,
-                     on_step=on_step)
+                     on_step=on_step, driver_timeout_s=driver_timeout_s)
 
 
 def main(argv: list[str] | None = None) -> int:

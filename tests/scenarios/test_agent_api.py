@@ -235,8 +235,10 @@ def test_a_run_step_without_a_control_is_a_clear_error():
         def run_step(self, input_data, timestamp):
             return (0.0, 0.0, 1.0)
 
-    with pytest.raises(TypeError, match="must return a VehicleControl"):
-        run_route(config(), short_route(), AgentDriver(Bad), 0, max_s=0.1)
+    res = run_route(config(), short_route(), AgentDriver(Bad), 0, max_s=0.1)
+    assert res.termination == "agent_crashed"  # scored as the leaderboard scores a crash
+    assert res.results["failure_message"].startswith("TypeError:")
+    assert "must return a VehicleControl" in res.results["failure_message"]
 
 
 def test_the_example_agent_loads_and_drives_along_the_route(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -271,14 +272,55 @@ def test_a_failing_route_is_listed_and_sets_the_exit_status(routes_xml, tmp_path
                   str(routes_xml), "--out", str(out), "--route-ids", "r0", *ARGS])
     assert rc == 1
     s = json.loads((out / "summary.json").read_text())
-    assert s["failed"][0]["route_id"] == "r0"
-    assert "RuntimeError: kaboom" in s["failed"][0]["error"]
+    assert s["failed"] == []  # the agent failed, not the evaluation: the route is scored
+    g = s["global"]
+    assert g["n_routes"] == 1 and g["terminations"] == {"agent_crashed": 1}
+    assert 0.0 < g["RC"] < 100.0  # what it drove in its first second counts, as in the LB
+    r = json.loads((out / "routes/r0/results.json").read_text())
+    validate_results(r)
+    assert r["termination"] == "agent_crashed"
+    assert r["failure_message"] == "RuntimeError: kaboom" and 1.0 < r["duration_s"] < 1.2
+
+
+def test_a_simulation_failure_counts_as_a_crashed_route_in_the_means(routes_xml, tmp_path,
+                                                                     monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("the world fell over")
+
+    monkeypatch.setattr(ev, "run_spec", broken)
+    out = tmp_path / "sim"
+    rc = ev.main(["--agent", "idm", "--routes", str(routes_xml), "--out", str(out),
+                  "--route-ids", "r0", *ARGS])
+    assert rc == 1
+    s = json.loads((out / "summary.json").read_text())
+    assert s["failed"][0]["route_id"] == "r0" and "the world fell over" in s["failed"][0]["error"]
     g = s["global"]  # counted as the leaderboard counts a crashed route: in the means, 0
     assert g["n_routes"] == 1 and g["terminations"] == {"crashed": 1}
     assert (g["DS"], g["RC"]) == (0.0, 0.0)
     crashed = json.loads((out / "routes/r0/results.json").read_text())
     validate_results(crashed)
     assert crashed["termination"] == "crashed" and crashed["scores"]["DS"] == 0.0
+
+
+class Sleeper(IDMDriver):
+    """An IDM driver that stops answering after a second."""
+
+    def step(self, world):
+        if world.t > 1.0:
+            time.sleep(3600)
+        return super().step(world)
+
+
+def test_a_driver_that_hangs_is_stopped_by_the_timeout_and_scored(routes_xml, tmp_path):
+    out = tmp_path / "hang"
+    t0 = time.monotonic()
+    rc = ev.main(["--agent", "tests.scenarios.test_evaluate:Sleeper", "--routes",
+                  str(routes_xml), "--out", str(out), "--route-ids", "r0", "--timeout", "2",
+                  *ARGS])
+    assert rc == 1 and time.monotonic() - t0 < 2 + 10
+    r = json.loads((out / "routes/r0/results.json").read_text())
+    assert r["termination"] == "agent_crashed"
+    assert r["failure_message"] == "DriverTimeout: the driver's step took longer than 2 s"
 
 
 def test_a_rerun_resumes_keeping_finished_routes_and_refuses_another_plan(idm_eval, routes_xml,

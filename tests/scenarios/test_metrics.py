@@ -87,7 +87,7 @@ def test_results_schema_and_summary():
 
 @pytest.mark.parametrize("breakage", [
     lambda r: r.pop("scores"),
-    lambda r: r.update(termination="crashed"),
+    lambda r: r.update(termination="exploded"),
     lambda r: r["scores"].update(IS=1.5),
     lambda r: r["infractions"][0].update(kind="speeding"),
     lambda r: r["infractions"][0].pop("t_s"),
