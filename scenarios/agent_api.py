@@ -13,9 +13,13 @@ before the first step. `scenarios.agent_driver.AgentDriver` runs such an agent a
 driver.
 
 Global plan: the dense route (1 m, one point per metre; the leaderboard downsamples its plan,
-we hand over every point) as `global_plan_world_coord` = [((x, y) world m, RoadOption), ...]
-(`sim.route.Route.to_pairs`) and `global_plan_gps` = [({"lat", "lon", "z"}, RoadOption), ...]
-from `gnss_of` (CARLA's conversion, reference latitude / longitude 0).
+we hand over every point) as `global_plan_world_coord` = [(Transform, RoadOption), ...]
+(`world_plan`: carla.Transform-like entries, `.location.x / .y / .z` in world m and
+`.rotation.yaw` in degrees) and `global_plan_gps` = [({"lat", "lon", "z"}, RoadOption), ...]
+from `gnss_of` (CARLA's conversion, reference latitude / longitude 0). As the leaderboard's
+evaluator: the agent is built, given its plan, then set up; `run_step` gets the simulated
+time after the tick it answers (0.05 s first); the base class's `run_step` returns a zero
+control.
 """
 
 from __future__ import annotations
@@ -33,8 +37,44 @@ EARTH_RADIUS_M = 6378137.0  # CARLA's EARTH_RADIUS_EQUA
 LAT_REF_DEG = 0.0
 LON_REF_DEG = 0.0
 
-Plan = list[tuple[tuple[float, float], RoadOption]]
+@dataclass(frozen=True)
+class Location:
+    """carla.Location's fields (world m)."""
+
+    x: float
+    y: float
+    z: float = 0.0
+
+    def distance(self, other: Location) -> float:
+        return math.dist((self.x, self.y, self.z), (other.x, other.y, other.z))
+
+
+@dataclass(frozen=True)
+class Rotation:
+    """carla.Rotation's fields (degrees)."""
+
+    pitch: float = 0.0
+    yaw: float = 0.0
+    roll: float = 0.0
+
+
+@dataclass(frozen=True)
+class Transform:
+    """carla.Transform's fields."""
+
+    location: Location
+    rotation: Rotation = Rotation()
+
+
+Plan = list[tuple[Transform, RoadOption]]
 GpsPlan = list[tuple[dict[str, float], RoadOption]]
+
+
+def world_plan(points: np.ndarray, headings: np.ndarray, options: np.ndarray) -> Plan:
+    """The leaderboard's world-coordinate plan of a route: points (N, 2) m, headings (N,)
+    rad, options (N,) RoadOption ints."""
+    return [(Transform(Location(float(x), float(y)), Rotation(yaw=math.degrees(float(h)))),
+             RoadOption(int(o))) for (x, y), h, o in zip(points, headings, options, strict=True)]
 
 
 class Track(Enum):
@@ -83,8 +123,8 @@ def gnss_of(x: float, y: float, z: float = 0.0) -> tuple[float, float, float]:
 def gps_plan(plan: Plan) -> GpsPlan:
     """The world plan as the leaderboard's GPS plan: [({"lat", "lon", "z"}, RoadOption)]."""
     out: GpsPlan = []
-    for (x, y), option in plan:
-        lat, lon, z = gnss_of(x, y)
+    for t, option in plan:
+        lat, lon, z = gnss_of(t.location.x, t.location.y)
         out.append(({"lat": lat, "lon": lon, "z": z}, option))
     return out
 
@@ -114,8 +154,9 @@ class AutonomousAgent:
 
     def run_step(self, input_data: dict[str, tuple[int, Any]], timestamp: float
                  ) -> VehicleControl:
-        """One 20 Hz step: input_data[sensor id] = (frame, data); timestamp in s."""
-        return VehicleControl(brake=1.0)
+        """One 20 Hz step: input_data[sensor id] = (frame, data); timestamp in s. The base
+        class returns a zero control, as the leaderboard's."""
+        return VehicleControl()
 
     def destroy(self) -> None:
         """Release what `setup` took; called once at the end of each route."""
@@ -140,5 +181,5 @@ def bgra(rgb: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["AutonomousAgent", "Track", "VehicleControl", "bgra", "compass_of", "gnss_of",
-           "gps_plan"]
+__all__ = ["AutonomousAgent", "Location", "Rotation", "Track", "Transform", "VehicleControl",
+           "bgra", "compass_of", "gnss_of", "gps_plan", "world_plan"]

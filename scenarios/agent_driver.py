@@ -3,11 +3,13 @@
 `load_agent_class(path)` imports an agent file as the leaderboard does (its folder put first on
 sys.path, `get_entry_point()` naming the class). `AgentDriver` follows the runner's `Driver`
 protocol: `reset(world_map, route)` builds a fresh agent (`cls(None, None, False)` as the
-leaderboard's (host, port, debug)), calls `setup(config_path)`, checks `sensors()`
-(scenarios.agent_sensors) and hands over the global plan; `step(world)` reads the declared
-sensors, calls `run_step(input_data, world.t)` and returns the control as (throttle, steer,
-brake); `destroy()` ends the agent (the evaluator calls it after each route; `reset` does too
-for an agent still alive). An agent's `last_cot` attribute, if any, is passed on to the run log.
+leaderboard's (host, port, debug)), hands over the global plan, calls `setup(config_path)` and
+checks `sensors()` (scenarios.agent_sensors), in the leaderboard evaluator's order;
+`step(world)` reads the declared sensors, calls `run_step(input_data, t)` with t the
+leaderboard's timestamp (the simulated time after the tick it answers: world.t + dt) and
+returns the control as (throttle, steer, brake); `destroy()` ends the agent (the evaluator
+calls it after each route; `reset` does too for an agent still alive). An agent's `last_cot`
+attribute, if any, is passed on to the run log.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.agent_api import VehicleControl, gps_plan
+from scenarios.agent_api import Plan, VehicleControl, gps_plan, world_plan
 from scenarios.agent_sensors import AgentSensors, parse_sensors, read_sensors
 from sim.map import Map
 from sim.route import Route
@@ -93,21 +95,23 @@ class AgentDriver:
     def last_cot(self) -> Any:
         return getattr(self.agent, "last_cot", None)
 
-    def _start(self) -> None:
+    def _start(self, plan: Plan) -> None:
+        """A fresh agent as the leaderboard's evaluator makes one: built, given its plan, set
+        up, its sensors read."""
         self.destroy()
         self.agent = self.agent_class(None, None, False)
+        self.agent.set_global_plan(gps_plan(plan), plan)
         self.agent.setup(self.config_path)
         self.sensors = parse_sensors(self.agent.sensors())
 
     def check(self) -> None:
-        """Build and set up an agent and check its sensors (SensorSpecError), then destroy it."""
-        self._start()
+        """Build and set up an agent (an empty plan) and check its sensors (SensorSpecError),
+        then destroy it."""
+        self._start([])
         self.destroy()
 
     def reset(self, world_map: Map, route: Route) -> None:
-        self._start()
-        plan = route.to_pairs()
-        self.agent.set_global_plan(gps_plan(plan), plan)
+        self._start(world_plan(route.points, route.heading, route.options))
         self.rng = None
 
     def step(self, world) -> tuple[float, float, float]:
@@ -116,7 +120,7 @@ class AgentDriver:
         if self.rng is None:  # the cameras' own stream, from the episode seed
             self.rng = np.random.default_rng([int(world.seed), 0xCA3])
         control = self.agent.run_step(read_sensors(world, self.sensors, self.rng),
-                                      float(world.t))
+                                      float(world.t + world.dt))  # the LB's: after the tick
         try:
             return VehicleControl(control.throttle, control.steer, control.brake,
                                   bool(getattr(control, "hand_brake", False))).as_tuple()

@@ -89,6 +89,8 @@ def _number(sid: str, d: dict, key: str) -> float:
 
 def _size(sid: str, d: dict, key: str) -> int:
     v = d[key]
+    if isinstance(v, str) and v.strip().isdigit():  # CARLA takes blueprint attributes as text
+        v = int(v)
     ok = isinstance(v, int | float) and not isinstance(v, bool) and float(v).is_integer()
     if not ok or v <= 0:
         raise _bad(sid, key, v, "must be an integer > 0 (px)")

@@ -66,11 +66,6 @@ class Route:
         """The navigation command at point `i`."""
         return RoadOption(int(self.options[i]))
 
-    def to_pairs(self) -> list[tuple[tuple[float, float], RoadOption]]:
-        """The route as the leaderboard's global plan: [((x, y), RoadOption), ...]."""
-        return [((float(x), float(y)), RoadOption(int(o)))
-                for (x, y), o in zip(self.points, self.options, strict=True)]
-
 
 def _change_length(room_m: float, k: int) -> float | None:
     """Transition length (m) of each of `k` lane changes sharing `room_m` m of one road

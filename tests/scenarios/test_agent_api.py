@@ -53,7 +53,7 @@ class Rammer(AutonomousAgent):
                 {"type": "sensor.other.imu", "id": "imu", **MOUNT}]
 
     def run_step(self, input_data, timestamp):
-        pts = np.array([p for p, _ in self._global_plan_world_coord])
+        pts = np.array([(t.location.x, t.location.y) for t, _ in self._global_plan_world_coord])
         lat, lon, _ = input_data["gps"][1]
         pos = np.array([math.radians(lon) * 6378137.0, -math.radians(lat) * 6378137.0])
         self.i += int(np.argmin(np.linalg.norm(pts[self.i: self.i + 20] - pos, axis=1)))
@@ -102,8 +102,9 @@ def test_input_data_has_the_leaderboard_formats():
     res = run_route(config(), route, driver, 0, scenarios=[ParkedCarAhead(25)], max_s=0.5)
     seen = driver.agent.seen
     assert len(seen) == res.ticks == 10
+    assert seen[0][0] == pytest.approx(0.05)  # the leaderboard's first timestamp
     t, data = seen[-1]
-    assert t == pytest.approx(0.45) and set(data) == {"rgb", "lidar", "gps", "imu", "speed"}
+    assert t == pytest.approx(0.5) and set(data) == {"rgb", "lidar", "gps", "imu", "speed"}
     assert all(frame == 9 for frame, _ in data.values())  # World.steps before the step
     img = data["rgb"][1]
     assert img.shape == (32, 64, 4) and img.dtype == np.uint8 and (img[..., 3] == 255).all()
@@ -228,6 +229,35 @@ def test_bad_sensor_spec_surfaces_at_reset(tmp_path):
     driver = AgentDriver.from_file(p)
     with pytest.raises(SensorSpecError, match="'s': id = 's' is declared twice"):
         driver.check()
+
+
+def test_the_leaderboard_s_call_order_plan_entries_and_default_control():
+    calls = []
+
+    class Probe(AutonomousAgent):
+        def set_global_plan(self, global_plan_gps, global_plan_world_coord):
+            calls.append("set_global_plan")
+            super().set_global_plan(global_plan_gps, global_plan_world_coord)
+
+        def setup(self, path_to_conf_file):
+            calls.append("setup")
+            t, option = self._global_plan_world_coord[0]  # the plan is there in setup
+            self.first = (t.location.x, t.location.y, t.rotation.yaw, option)
+
+        def sensors(self):
+            calls.append("sensors")
+            return [{"type": "sensor.camera.rgb", "id": "rgb", **MOUNT, "width": "64",
+                     "height": "32", "fov": 90}]  # sizes as text, as CARLA takes them
+
+    route = short_route()
+    driver = AgentDriver(Probe)
+    res = run_route(config(), route, driver, 0, max_s=0.2)
+    assert calls == ["set_global_plan", "setup", "sensors"]
+    x, y, yaw, option = driver.agent.first
+    assert (x, y) == pytest.approx(tuple(route.points[0]))
+    assert yaw == pytest.approx(math.degrees(route.heading[0])) and option == route.option_at(0)
+    assert res.results["km_driven"] == 0.0  # the base run_step: zero control, no throttle
+    assert AutonomousAgent().run_step({}, 0.05) == VehicleControl()
 
 
 def test_a_run_step_without_a_control_is_a_clear_error():

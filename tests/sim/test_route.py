@@ -83,8 +83,6 @@ def test_spacing_and_ends(world: Map) -> None:
     assert abs(route.length_m - want) < 2.0
     assert len(route.options) == len(route.lanes) == len(route.s) == len(route.heading) == len(
         route.points)
-    pairs = route.to_pairs()
-    assert len(pairs) == len(route) and isinstance(pairs[0][1], RoadOption)
     assert route.option_at(0) == RoadOption.LANEFOLLOW
     assert RoadOption.STRAIGHT in set(route.options.tolist())
 
