@@ -53,6 +53,7 @@ from pathlib import Path
 from dataset.backends import BACKENDS, run_all
 from dataset.shards import atomic_write
 from expert.shadow import HeadAgreement, ShadowExpert, merge
+from scenarios.agent_api import Track
 from scenarios.agent_driver import AgentDriver
 from scenarios.criteria import AGENT_CRASHED, CRASHED, CriteriaConfig
 from scenarios.deadline import LEADERBOARD_TIMEOUT_S
@@ -94,6 +95,7 @@ class EvalJob:
     video_every: int = 2
     repetition: int | None = None  # k of "<route id>_rep<k>"; None: the only run
     timeout_s: float = LEADERBOARD_TIMEOUT_S  # the watchdog on the driver's set-up and steps
+    track: str = Track.SENSORS.value  # the leaderboard track of a leaderboard agent
     shadow: bool = True  # the expert in shadow of a CoT driver: per-head on-policy agreement
 
     @property
@@ -107,7 +109,7 @@ def run_eval_job(job: EvalJob) -> RouteOutcome:
     """Run one route (module docstring); the driver is destroyed afterwards if it can be."""
     rel = Path("routes") / job.route_id
     out = Path(job.out) / rel
-    driver = make_eval_driver(job.agent, job.agent_config)
+    driver = make_eval_driver(job.agent, job.agent_config, Track(job.track))
     agreement = None
     if job.shadow and hasattr(driver, "last_cot") and job.agent != "expert":
         agreement = HeadAgreement()
@@ -282,6 +284,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--blocked-s", type=float, default=180.0,
                     help="end a route after the ego stood this long (s)")
     ap.add_argument("--max-s", type=float, default=None, help="cap on simulated s per route")
+    ap.add_argument("--track", default=Track.SENSORS.value,
+                    choices=[t.value for t in Track if "MAP" not in t.value],
+                    help="the leaderboard track (its sensor limits; an agent's own track must "
+                         "match it; the MAP tracks need an OpenDRIVE map: not yet)")
     ap.add_argument("--timeout", type=float, default=LEADERBOARD_TIMEOUT_S,
                     help="the leaderboard's --timeout: a driver whose set-up or step takes "
                          "longer (wall s) ends its route as an agent crash (0: no watchdog)")
@@ -303,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             agent = "file:" + str(Path(agent[5:]).resolve())
         if a.repetitions < 1:
             raise DriverSpecError(f"--repetitions {a.repetitions}: must be at least 1")
-        driver = make_eval_driver(agent, a.agent_config)  # fail here, not in every worker
+        driver = make_eval_driver(agent, a.agent_config, Track(a.track))  # fail here, once
         if isinstance(driver, AgentDriver):
             driver.check()
     except ValueError as e:  # DriverSpecError, AgentLoadError, SensorSpecError, RouteFileError
@@ -314,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
                        vehicles=a.vehicles,
                        pedestrians=a.pedestrians, blocked_s=a.blocked_s, max_s=a.max_s,
                        video=a.video, video_every=a.video_every, shadow=not a.no_shadow,
-                       timeout_s=a.timeout)
+                       timeout_s=a.timeout, track=a.track)
     g = summary["global"]
     print(json.dumps({"out": str(a.out), "summary": str(a.out / SUMMARY_NAME),
                       "n_routes": g["n_routes"], "DS": g["DS"], "RC": g["RC"], "IS": g["IS"],

@@ -78,10 +78,13 @@ def world_plan(points: np.ndarray, headings: np.ndarray, options: np.ndarray) ->
 
 
 class Track(Enum):
-    """The leaderboard's tracks (only SENSORS is evaluated here; MAP agents get no HD map)."""
+    """The leaderboard's tracks. The MAP tracks need `sensor.opendrive_map`, which this
+    simulator cannot give yet (our maps are not written as OpenDRIVE): they are refused."""
 
     SENSORS = "SENSORS"
     MAP = "MAP"
+    SENSORS_QUALIFIER = "SENSORS_QUALIFIER"
+    MAP_QUALIFIER = "MAP_QUALIFIER"
 
 
 @dataclass

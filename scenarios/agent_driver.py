@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.agent_api import Plan, VehicleControl, gps_plan, world_plan
+from scenarios.agent_api import Plan, Track, VehicleControl, gps_plan, world_plan
 from scenarios.agent_sensors import AgentSensors, parse_sensors, read_sensors
 from sim.map import Map
 from sim.route import Route
@@ -78,18 +78,25 @@ def load_agent_class(path: Path | str) -> type:
 class AgentDriver:
     """A leaderboard-style agent class as a route-runner driver (module docstring)."""
 
-    def __init__(self, agent_class: type, config_path: str = "", name: str | None = None
-                 ) -> None:
+    def __init__(self, agent_class: type, config_path: str = "", name: str | None = None,
+                 track: Track = Track.SENSORS) -> None:
+        if track in (Track.MAP, Track.MAP_QUALIFIER):
+            raise AgentLoadError(f"track {track.value}: the MAP tracks need sensor."
+                                 f"opendrive_map, which this simulator cannot give yet; use "
+                                 f"SENSORS or SENSORS_QUALIFIER")
         self.agent_class = _check_agent_class(agent_class, "AgentDriver")
         self.config_path = str(config_path or "")
         self.name = name or agent_class.__name__
+        self.track = track  # the track evaluated (the leaderboard's --track)
         self.agent: Any = None
         self.sensors = AgentSensors()
         self.rng: np.random.Generator | None = None
+        self.noise: np.random.Generator | None = None
 
     @classmethod
-    def from_file(cls, path: Path | str, config_path: str = "") -> AgentDriver:
-        return cls(load_agent_class(path), config_path, f"file:{path}")
+    def from_file(cls, path: Path | str, config_path: str = "",
+                  track: Track = Track.SENSORS) -> AgentDriver:
+        return cls(load_agent_class(path), config_path, f"file:{path}", track)
 
     @property
     def last_cot(self) -> Any:
@@ -102,7 +109,11 @@ class AgentDriver:
         self.agent = self.agent_class(None, None, False)
         self.agent.set_global_plan(gps_plan(plan), plan)
         self.agent.setup(self.config_path)
-        self.sensors = parse_sensors(self.agent.sensors())
+        if getattr(self.agent, "track", Track.SENSORS) != self.track:
+            raise AgentLoadError(f"{self.name}: the agent's track is {self.agent.track}, the "
+                                 f"evaluation's {self.track} (--track)")
+        self.sensors = parse_sensors(self.agent.sensors(),
+                                     qualifier=self.track == Track.SENSORS_QUALIFIER)
 
     def check(self) -> None:
         """Build and set up an agent (an empty plan) and check its sensors (SensorSpecError),
@@ -117,9 +128,10 @@ class AgentDriver:
     def step(self, world) -> tuple[float, float, float]:
         if self.agent is None:
             raise RuntimeError("AgentDriver.step before reset")
-        if self.rng is None:  # the cameras' own stream, from the episode seed
+        if self.rng is None:  # the cameras' and the noise's own streams, from the episode seed
             self.rng = np.random.default_rng([int(world.seed), 0xCA3])
-        control = self.agent.run_step(read_sensors(world, self.sensors, self.rng),
+            self.noise = np.random.default_rng([int(world.seed), 0x6E5])
+        control = self.agent.run_step(read_sensors(world, self.sensors, self.rng, self.noise),
                                       float(world.t + world.dt))  # the LB's: after the tick
         try:
             return VehicleControl(control.throttle, control.steer, control.brake,

@@ -19,7 +19,11 @@ z up, m; roll / pitch / yaw degrees, yaw positive turning right: the ego frame):
 - sensor.speedometer: nothing else -> (frame, {"speed": m/s}).
 Other keys (sensor_tick, reading_frequency, ...) are accepted and ignored, as the leaderboard
 ignores those it does not use. Frame is `World.steps`. A bad declaration raises
-`SensorSpecError` naming the sensor id, the field and its value.
+`SensorSpecError` naming the sensor id, the field and its value; as the leaderboard's
+`validate_sensor_configuration`: a mount further than 3 m from the ego's centre, or more
+sensors of a type than the track allows (`LIMITS`: 8 cameras, 2 LiDARs, one GNSS / IMU /
+speedometer; 4 and 1 on the qualifier tracks). GNSS and IMU readings carry the leaderboard's
+Gaussian noise (`GNSS_NOISE_DEG`, `IMU_NOISE`), drawn from the `noise` generator.
 """
 
 from __future__ import annotations
@@ -49,6 +53,11 @@ LIDAR_KEYS = {"channels": "channels", "range": "range_m", "upper_fov": "upper_fo
               "lower_fov": "lower_fov_deg"}
 LIDAR_ROTATION_HZ = 10.0  # CARLA's default rotation_frequency
 GRAVITY_MPS2 = 9.81
+MAX_MOUNT_RADIUS_M = 3.0  # the leaderboard's MAX_ALLOWED_RADIUS_SENSOR
+LIMITS = {CAMERA: 8, LIDAR: 2, GNSS: 1, IMU: 1, SPEEDOMETER: 1}  # the leaderboard's, per track
+QUALIFIER_LIMITS = {CAMERA: 4, LIDAR: 1, GNSS: 1, IMU: 1, SPEEDOMETER: 1}
+GNSS_NOISE_DEG = 0.000005  # lat / lon stddev (the leaderboard's; altitude: the same in m)
+IMU_NOISE = np.array([0.001, 0.001, 0.015, 0.001, 0.001, 0.001])  # accel x y z, gyro x y z
 
 
 class SensorSpecError(ValueError):
@@ -145,27 +154,37 @@ def _one(d: Any, i: int) -> tuple[str, str, Any]:
     return kind, sid, sid
 
 
-def parse_sensors(decls: Any) -> AgentSensors:
-    """Check `AutonomousAgent.sensors()`'s list (module docstring); SensorSpecError if bad."""
+def parse_sensors(decls: Any, qualifier: bool = False) -> AgentSensors:
+    """Check `AutonomousAgent.sensors()`'s list (module docstring; `qualifier`: the limits of
+    the qualifier tracks); SensorSpecError if bad."""
     if not isinstance(decls, list | tuple):
         raise SensorSpecError(f"sensors() must return a list of dicts, not {decls!r}")
     by_kind: dict[str, list] = {k: [] for k in REQUIRED}
     seen: set[str] = set()
+    limits = QUALIFIER_LIMITS if qualifier else LIMITS
     for i, d in enumerate(decls):
         kind, sid, obj = _one(d, i)
         if sid in seen:
             raise _bad(sid, "id", sid, "is declared twice")
         seen.add(sid)
+        if all(k in d for k in ("x", "y", "z")) and math.hypot(
+                *(float(d[k]) for k in ("x", "y", "z"))) > MAX_MOUNT_RADIUS_M:
+            raise _bad(sid, "x, y, z", tuple(d[k] for k in ("x", "y", "z")),
+                       f"is further than {MAX_MOUNT_RADIUS_M:g} m from the ego's centre")
         by_kind[kind].append(obj)
+        if len(by_kind[kind]) > limits[kind]:
+            raise _bad(sid, "type", kind, f"is declared more than the {limits[kind]} allowed "
+                                          f"on this track")
     return AgentSensors(tuple(by_kind[CAMERA]), tuple(by_kind[LIDAR]), tuple(by_kind[GNSS]),
                         tuple(by_kind[IMU]), tuple(by_kind[SPEEDOMETER]))
 
 
-def read_sensors(world, sensors: AgentSensors, rng: np.random.Generator
-                 ) -> dict[str, tuple[int, Any]]:
+def read_sensors(world, sensors: AgentSensors, rng: np.random.Generator,
+                 noise: np.random.Generator) -> dict[str, tuple[int, Any]]:
     """input_data for `run_step`: {id: (frame, data)} for every declared sensor of `world` (a
     `sim.world.World`) under its weather; only declared sensors are rendered. `rng` draws the
-    cameras' rain streaks (the world's own generator is left alone)."""
+    cameras' rain streaks, `noise` the GNSS / IMU noise (the world's own generator is left
+    alone)."""
     frame, e = int(world.steps), world.ego
     out: dict[str, tuple[int, Any]] = {}
     if sensors.cameras:
@@ -177,14 +196,16 @@ def read_sensors(world, sensors: AgentSensors, rng: np.random.Generator
     c, s = math.cos(e.heading), math.sin(e.heading)
     for m in sensors.gnss:
         out[m.id] = (frame, np.array(gnss_of(e.x + c * m.x - s * m.y, e.y + s * m.x + c * m.y,
-                                             m.z)))
+                                             m.z)) + noise.normal(0.0, GNSS_NOISE_DEG, 3))
     for m in sensors.imu:
         out[m.id] = (frame, np.array([e.accel, e.speed * e.yaw_rate, GRAVITY_MPS2, 0.0, 0.0,
-                                      e.yaw_rate, compass_of(e.heading)]))
+                                      e.yaw_rate, compass_of(e.heading)])
+                     + np.append(noise.normal(0.0, IMU_NOISE), 0.0))
     for sid in sensors.speedometers:
         out[sid] = (frame, {"speed": float(e.speed)})
     return out
 
 
-__all__ = ["CAMERA", "GNSS", "IMU", "LIDAR", "SPEEDOMETER", "AgentSensors", "Mount",
+__all__ = ["CAMERA", "GNSS", "IMU", "LIDAR", "LIMITS", "QUALIFIER_LIMITS", "SPEEDOMETER",
+           "AgentSensors", "Mount",
            "SensorSpecError", "parse_sensors", "read_sensors"]

@@ -11,12 +11,13 @@ import pytest
 
 from scenarios.agent_api import (
     AutonomousAgent,
+    Track,
     VehicleControl,
     compass_of,
     gnss_of,
 )
 from scenarios.agent_driver import AgentDriver, AgentLoadError, load_agent_class
-from scenarios.agent_sensors import SensorSpecError, parse_sensors, read_sensors
+from scenarios.agent_sensors import IMU_NOISE, SensorSpecError, parse_sensors, read_sensors
 from scenarios.criteria import COLLISION_VEHICLE, VEHICLE_BLOCKED, CriteriaConfig
 from scenarios.runner import run_route
 from sim.world import World
@@ -128,12 +129,17 @@ def test_sensor_readings_match_the_world():
     for _ in range(20):
         world.step(0.6, 0.2, 0.0)
     sensors = parse_sensors(Recorder().sensors())
-    data = read_sensors(world, sensors, np.random.default_rng(0))
+    data = read_sensors(world, sensors, np.random.default_rng(0), np.random.default_rng(1))
     e = world.ego
-    lat, lon, _ = data["gps"][1]
-    np.testing.assert_allclose(gnss_of(e.x, e.y)[:2], (lat, lon))
+    lat, lon, _ = data["gps"][1]  # within the leaderboard's noise (6 sigma)
+    np.testing.assert_allclose(gnss_of(e.x, e.y)[:2], (lat, lon), rtol=0, atol=3e-5)
     np.testing.assert_allclose(data["imu"][1][[0, 1, 5, 6]],
-                               [e.accel, e.speed * e.yaw_rate, e.yaw_rate, compass_of(e.heading)])
+                               [e.accel, e.speed * e.yaw_rate, e.yaw_rate, compass_of(e.heading)],
+                               rtol=0, atol=6e-3)
+    noisy = np.array([read_sensors(world, sensors, np.random.default_rng(0),
+                                   np.random.default_rng(k))["imu"][1] for k in range(400)])
+    np.testing.assert_allclose(noisy[:, :6].std(axis=0), IMU_NOISE, rtol=0.15)
+    assert noisy[:, 6].std() == 0.0  # the compass has no noise in the leaderboard
     assert data["imu"][1][5] > 0  # steering right turns right: positive yaw rate
     # the camera is the rendered RGB as BGRA
     from sim.sensors import Scene, render_rig
@@ -164,6 +170,25 @@ def test_gnss_round_trip_and_compass():
 def test_bad_camera_specs_name_the_sensor_field_and_value(change, match):
     with pytest.raises(SensorSpecError, match=match):
         parse_sensors([{**CAMERA, **change}])
+
+
+def test_the_leaderboard_s_sensor_limits_and_tracks():
+    cam = {"type": "sensor.camera.rgb", **MOUNT, "width": 64, "height": 32, "fov": 90}
+    with pytest.raises(SensorSpecError, match=r"sensor 'far': x, y, z = \(2.5, 0.0, 2.0\) is "
+                                              r"further than 3 m"):
+        parse_sensors([{**cam, "id": "far", "x": 2.5, "z": 2.0}])
+    eight = [{**cam, "id": f"c{k}"} for k in range(8)]
+    assert len(parse_sensors(eight).cameras) == 8
+    with pytest.raises(SensorSpecError, match=r"'c8': type = 'sensor.camera.rgb' is declared "
+                                              r"more than the 8 allowed"):
+        parse_sensors([*eight, {**cam, "id": "c8"}])
+    with pytest.raises(SensorSpecError, match="more than the 4 allowed"):
+        parse_sensors(eight[:5], qualifier=True)
+    with pytest.raises(AgentLoadError, match=r"the MAP tracks need sensor\.opendrive_map"):
+        AgentDriver(StandStill, track=Track.MAP)
+    with pytest.raises(AgentLoadError, match=r"the agent's track is Track\.SENSORS, the "
+                                             r"evaluation's Track\.SENSORS_QUALIFIER"):
+        AgentDriver(StandStill, track=Track.SENSORS_QUALIFIER).check()
 
 
 def test_bad_sensor_lists_are_clear():
