@@ -22,12 +22,14 @@ defaults (a few varied by the seed). Same (n, seed, split) -> identical routes, 
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 
 from scenarios.catalog import SCENARIO_TYPES
+from scenarios.placement import empty_world, placement_error
 from scenarios.route_file import (
     ParamValue,
     RouteSpec,
@@ -41,6 +43,7 @@ from sim.maps import build_map
 from sim.route import Route, planner_for
 from sim.sensors.weather import PRESETS, Weather
 from sim.types import JunctionControl, LaneKind, RoadOption
+from sim.world import World
 
 MAP_MIX: tuple[str, ...] = ("urban", "residential", "rural", "highway")
 SPLITS: tuple[str, ...] = ("train", "val", "test", "eval")
@@ -168,24 +171,6 @@ def _parking_right(m: Map) -> set[int]:
                 if drive:
                     out.add(int(drive[-1]))
     return out
-
-
-def _parking_exit_fits(m: Map, dense: Route) -> bool:
-    """Whether the route starts beside parking with a free spot for the ego, as ParkingExit
-    itself checks at run time (its `parking_spot`: a spot clear of the map's parked cars
-    within reach of the start)."""
-    from scenarios.registry import make_scenario  # lazy: the behaviours load on first use
-
-    if int(dense.lanes[0]) not in _parking_right(m):
-        return False
-    sc = make_scenario("ParkingExit", "probe",
-                       (*map(float, dense.points[0]), float(dense.heading[0])))
-    sc.locate(dense)
-    try:
-        sc.parking_spot(m)
-    except ValueError:
-        return False
-    return True
 
 
 def _junction_types(m: Map, junction_id: int, turn: int) -> list[str]:
@@ -317,15 +302,18 @@ def _params(m: Map, typ: str, dense: Route, t: int, rng: np.random.Generator
     return params
 
 
-def _scenarios(m: Map, dense: Route, rng: np.random.Generator,
+def _scenarios(m: Map, dense: Route, rng: np.random.Generator, world: World,
                only: frozenset[str] | None = None) -> list[ScenarioSpec]:
     """Scenarios on `dense`: ParkingExit first where it fits, then slots at least
     SCENARIO_GAP_M apart, each with a type drawn among those suiting it (favouring types not
     yet used on this route); with `only`, of those types alone (slots that suit none stay
-    free)."""
-    chosen: list[tuple[int, str]] = []
-    if (only is None or "ParkingExit" in only) and _parking_exit_fits(m, dense):
-        chosen.append((0, "ParkingExit"))
+    free). Each is placed only where its own set-up succeeds on `world` (an empty world of
+    the map: scenarios.placement); one that does not gives way to another type of its slot
+    (drawn from a stream of the slot's own, so the other scenarios stay as they are), or
+    leaves the slot free."""
+    chosen: list[tuple[int, str, list[str]]] = []
+    if (only is None or "ParkingExit" in only) and int(dense.lanes[0]) in _parking_right(m):
+        chosen.append((0, "ParkingExit", ["ParkingExit"]))
     last = chosen[-1][0] if chosen else -10**9
     used: dict[str, int] = {}
     for t, types, kind in _slots(m, dense):
@@ -336,16 +324,31 @@ def _scenarios(m: Map, dense: Route, rng: np.random.Generator,
         fresh = [x for x in types if x not in used] or types
         typ = str(fresh[int(rng.integers(len(fresh)))])
         used[typ] = used.get(typ, 0) + 1
-        chosen.append((t, typ))
+        chosen.append((t, typ, types))
         last = t
     out: list[ScenarioSpec] = []
     count: dict[str, int] = {}
-    for t, typ in chosen:
-        count[typ] = count.get(typ, 0) + 1
+
+    def spec(t: int, typ: str, draw: np.random.Generator) -> ScenarioSpec:
         x, y = (round(float(v), 2) for v in dense.points[t])
         yaw = round(math.degrees(float(dense.heading[t])), 1)
-        out.append(ScenarioSpec(f"{typ}_{count[typ]}", typ, (x, y, 0.0, yaw),
-                                _params(m, typ, dense, t, rng)))
+        return ScenarioSpec(f"{typ}_{count.get(typ, 0) + 1}", typ, (x, y, 0.0, yaw),
+                            _params(m, typ, dense, t, draw))
+
+    for t, typ, types in chosen:
+        s = spec(t, typ, rng)
+        if placement_error(world, dense, s) is not None:
+            alt = np.random.default_rng([t, zlib.crc32(typ.encode())])
+            others = [x for x in dict.fromkeys(types) if x != typ]
+            s = None
+            for other in (others[k] for k in alt.permutation(len(others))):
+                s = spec(t, other, alt)
+                if placement_error(world, dense, s) is None:
+                    break
+                s = None
+        if s is not None:
+            count[s.type] = count.get(s.type, 0) + 1
+            out.append(s)
     return out
 
 
@@ -356,6 +359,7 @@ def generate_route(route_id: str, map_name: str, map_seed: int, rng: np.random.G
     dense route (checked). With `only` (scenario type names), scenarios of those types alone,
     and a route that holds none of them is drawn again."""
     m = _map(map_name, int(map_seed))
+    world = empty_world(map_name, int(map_seed))
     for _ in range(max_tries):
         route = _chain(m, rng, float(rng.uniform(MIN_ROUTE_M, MAX_ROUTE_M)))
         if route is None:
@@ -368,7 +372,7 @@ def generate_route(route_id: str, map_name: str, map_seed: int, rng: np.random.G
             continue
         if dense.length_m < 0.9 * MIN_ROUTE_M:
             continue
-        spec = replace(bare, scenarios=_scenarios(m, dense, rng, only))
+        spec = replace(bare, scenarios=_scenarios(m, dense, rng, world, only))
         kept, _dropped = scenarios_on_route(spec, dense)
         if only is not None and not kept:
             continue

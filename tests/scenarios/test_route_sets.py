@@ -122,3 +122,15 @@ def test_types_all_changes_nothing_and_unknown_types_are_named(routes):
         scenario_types("ParkingExit,NoSuchScenario")
     assert main(["generate", "--n", "1", "--seed", "0", "--out", "/dev/null",
                  "--types", "Nope"]) == 1
+
+
+def test_generated_scenarios_are_never_left_out_at_run_time():
+    """Every scenario the generator writes, on routes over all four map kinds, is placed by
+    the runner with traffic (its results list none left out)."""
+    from scenarios.runner import make_driver, run_spec
+
+    routes = generate_routes(8, 21, "test")
+    assert {r.town.split(":")[0] for r in routes} == {"urban", "residential", "rural", "highway"}
+    for r in routes:
+        res = run_spec(r, make_driver("idm"), seed=1, max_s=0.05, vehicles=20, pedestrians=10)
+        assert res.results["scenarios_left_out"] == [], r.id
