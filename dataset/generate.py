@@ -199,7 +199,8 @@ def _finish(out: Path, jobs: list[ScenarioJob], cfg: GenerateConfig, failures: l
             "shards": len(manifest["shards"]),
             "split_samples": {s: report["splits"].get(s, {}).get("samples", 0)
                               for s in SPLIT_ORDER},
-            "largest_difference": report["largest_difference"]}
+            "largest_difference": report["largest_difference"],
+            "classes_missing_from_splits": len(report["missing"])}
 
 
 def generate(routes: list[RouteSpec], route_set: str, out: Path, cfg: GenerateConfig,

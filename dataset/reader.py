@@ -42,7 +42,7 @@ import torch
 from torch.utils.data import Dataset, default_collate, get_worker_info
 
 from dataset.schema import ENUMS, FLAGS, NUMBERS
-from dataset.shards import INFO, MANIFEST
+from dataset.shards import INFO, MANIFEST, sha256
 from dataset.shm_batch import ClipBatch, SharedBatch, SlotPool
 
 LABELS: tuple[str, ...] = ("index", "episode_index", "frame_index", "timestamp", *FLAGS,
@@ -86,13 +86,17 @@ class ClipDataset(Dataset):
     points; cache_row_groups: row groups (camera bytes) kept per worker; preload: decode every
     frame once at construction into one (rows, V, 3, H, W) uint8 array (rows x V x 3 x H x W
     bytes of memory, shared with forked DataLoader workers) so items only gather frames: for
-    training many epochs at a small resolution. Batch with `collate_fn=ClipDataset.collate`
+    training many epochs at a small resolution; verify: check each shard's SHA-256 against the
+    manifest when it is first opened (about a second per GB; its size is always checked, and
+    every page read is CRC-checked either way). Batch with `collate_fn=ClipDataset.collate`
     (module docstring)."""
 
     def __init__(self, root: str | Path, split: str = "train", frames: int = 3,
                  cameras: tuple[str, ...] | None = None, size: tuple[int, int] | None = None,
-                 lidar: bool = False, cache_row_groups: int = 4, preload: bool = False):
+                 lidar: bool = False, cache_row_groups: int = 4, preload: bool = False,
+                 verify: bool = True):
         self.root = Path(root)
+        self.verify = verify
         info_path, manifest_path = self.root / INFO, self.root / MANIFEST
         for p in (info_path, manifest_path):
             if not p.exists():
@@ -116,6 +120,7 @@ class ClipDataset(Dataset):
             splits = sorted({s["split"] for s in manifest["shards"]})
             raise ValueError(f"{manifest_path}: no shard of split {split!r} (splits: {splits})")
         tables, where = [], []
+        self._verified: set[int] = set()
         for k in range(len(self.shards)):
             pf = self._open(k)
             tables.append(self._checked(k, lambda pf=pf: pf.read(columns=list(LABELS))))
@@ -148,6 +153,12 @@ class ClipDataset(Dataset):
         if size != s["bytes"]:
             raise ValueError(f"{path}: {size} bytes where the manifest says {s['bytes']}: the "
                              f"shard is missing, truncated or replaced (regenerate it)")
+        if self.verify and shard not in self._verified:
+            digest = sha256(path)
+            if digest != s["sha256"]:
+                raise ValueError(f"{path}: SHA-256 {digest} where the manifest says "
+                                 f"{s['sha256']}: the shard is damaged (regenerate it)")
+            self._verified.add(shard)
         return self._checked(shard, lambda: pq.ParquetFile(path,
                                                            page_checksum_verification=True))
 

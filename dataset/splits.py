@@ -66,8 +66,10 @@ def assign_splits(counts: Mapping[str, Counts], sizes: Mapping[str, int], seed: 
 
 def split_report(counts: Mapping[str, Counts], sizes: Mapping[str, int],
                  splits: Mapping[str, str]) -> dict:
-    """Per split: scenarios, samples and their share; class frequencies per field; and the
-    largest frequency difference between two splits ({"field", "class", "difference"})."""
+    """Per split: scenarios, samples and their share; class frequencies per field; the
+    largest frequency difference between two splits ({"field", "class", "difference"}); and
+    "missing": each class the dataset has that a split holds no sample of ({"split", "field",
+    "class"}: too few scenarios to balance)."""
     names = sorted(set(splits.values()), key=lambda n: list(SHARES).index(n)
                    if n in SHARES else len(SHARES))
     keys = _keys(counts)
@@ -89,7 +91,9 @@ def split_report(counts: Mapping[str, Counts], sizes: Mapping[str, int],
         vals = [freq[n][(f, c)] for n in names if per[n]["samples"]]
         if len(vals) > 1 and max(vals) - min(vals) > worst["difference"]:
             worst = {"field": f, "class": c, "difference": round(max(vals) - min(vals), 4)}
-    return {"splits": per, "largest_difference": worst}
+    missing = [{"split": n, "field": f, "class": c} for n in names if per[n]["samples"]
+               for f, c in keys if freq[n][(f, c)] == 0.0]
+    return {"splits": per, "largest_difference": worst, "missing": missing}
 
 
 __all__ = ["SHARES", "assign_splits", "split_report"]

@@ -130,7 +130,9 @@ def test_flipped_bytes_in_a_shard_fail_on_read_naming_it(tiny, tmp_path):
     mid = len(data) // 2  # inside the camera / LiDAR pages
     data[mid:mid + 64] = bytes(b ^ 0xFF for b in data[mid:mid + 64])
     shard.write_bytes(bytes(data))
-    with pytest.raises(ValueError, match=f"{shard}: corrupt shard"):
-        ds = ClipDataset(root, "train", lidar=True)
+    with pytest.raises(ValueError, match=f"{shard}: SHA-256 .* the shard is damaged"):
+        ClipDataset(root, "train", lidar=True)
+    with pytest.raises(ValueError, match=f"{shard}: corrupt shard"):  # unverified: on read
+        ds = ClipDataset(root, "train", lidar=True, verify=False)
         for i in range(len(ds)):
             ds[i]

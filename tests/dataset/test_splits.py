@@ -44,3 +44,15 @@ def test_empty_scenarios_spread_by_share():
     splits = assign_splits({k: {} for k in sizes}, sizes)
     n = {s: sum(v == s for v in splits.values()) for s in ("train", "val", "test")}
     assert n == {"train": 14, "val": 3, "test": 3}
+
+
+def test_a_class_a_split_cannot_hold_is_reported_missing():
+    counts = {"a": {"light_hazard": {0: 10, 1: 4}}, "b": {"light_hazard": {0: 10}},
+              "c": {"light_hazard": {0: 9}}}
+    sizes = {"a": 14, "b": 10, "c": 9}
+    splits = {"a": "train", "b": "val", "c": "test"}
+    rep = split_report(counts, sizes, splits)
+    assert rep["missing"] == [{"split": "val", "field": "light_hazard", "class": 1},
+                              {"split": "test", "field": "light_hazard", "class": 1}]
+    counts, sizes = _scenarios(200, 0)
+    assert split_report(counts, sizes, assign_splits(counts, sizes, seed=0))["missing"] == []
