@@ -80,7 +80,7 @@ def _leaf_paths(schema: pa.Schema) -> tuple[str, ...]:
     return tuple(meta.schema.column(i).path for i in range(meta.num_columns))
 
 
-def _writer_options(schema: pa.Schema) -> dict:
+def writer_options(schema: pa.Schema) -> dict:
     """JPEG columns stored as they are, every other leaf (nested ones too) zstd."""
     cams = set(cameras_of(schema))
     return {"compression": {p: "none" if p.split(".")[0] in cams else "zstd"
@@ -174,7 +174,7 @@ def pack(root: Path, ids_by_split: dict[str, list[str]], schema: pa.Schema, shar
             shard.add(sid, t)
             if shard.nbytes >= shard_mb * 1e6:
                 shard = None
-    opts = _writer_options(schema)
+    opts = writer_options(schema)
     with ThreadPoolExecutor(max(1, threads)) as pool:
         entries = list(pool.map(lambda sh: sh.write(root, schema, opts), shards))
     return {"schema_version": SCHEMA_VERSION, "total_rows": index, "shards": entries}
@@ -190,4 +190,4 @@ def remove_parts(root: Path) -> None:
 
 __all__ = ["INFO", "MANIFEST", "PART_SUFFIX", "ROW_GROUP", "SCENARIOS", "SPLIT_ORDER",
            "atomic_write", "done_parts", "pack", "part_path", "read_part_info", "remove_parts",
-           "sha256", "write_json", "write_part"]
+           "sha256", "write_json", "write_part", "writer_options"]
