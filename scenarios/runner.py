@@ -197,6 +197,12 @@ class _Recorder:
         return out
 
 
+def prog() -> str:
+    """The command running (drivecot-run, drivecot-eval, drivecot-generate: a pool worker
+    has its parent's argv), for messages."""
+    return Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "drivecot-run"
+
+
 def _decision(driver: Driver) -> str:
     cot = getattr(driver, "last_cot", None)
     fd = getattr(cot, "final_decision", None) if cot is not None else None
@@ -250,7 +256,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     left_out = list(left_out)
 
     def leave_out(sc, e: ValueError) -> None:
-        print(f"drivecot-run: route {route_id}: scenario left out: {e}", file=sys.stderr)
+        print(f"{prog()}: route {route_id}: scenario left out: {e}", file=sys.stderr)
         left_out.append({"name": str(getattr(sc, "name", type(sc).__name__)),
                          "type": str(getattr(sc, "TYPE", "") or type(sc).__name__),
                          "reason": str(e)})
@@ -284,7 +290,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     def driver_failed(e: Exception) -> str:
         nonlocal failure
         failure = f"{type(e).__name__}: {e}"
-        print(f"drivecot-run: route {route_id}: the driver failed at t = {world.t:.2f} s: "
+        print(f"{prog()}: route {route_id}: the driver failed at t = {world.t:.2f} s: "
               f"{failure}", file=sys.stderr)
         return AGENT_CRASHED
 
@@ -393,7 +399,7 @@ def route_scenarios(spec, route: Route) -> tuple[list, list[dict]]:
         except ValueError as e:  # a type this project does not run (e.g. overtaking ones)
             left_out.append({"name": s.name, "type": s.type, "reason": str(e)})
     for x in left_out:
-        print(f"drivecot-run: route {spec.id}: scenario {x['name']!r} left out: {x['reason']}",
+        print(f"{prog()}: route {spec.id}: scenario {x['name']!r} left out: {x['reason']}",
               file=sys.stderr)
     return out, left_out
 

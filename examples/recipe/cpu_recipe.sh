@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The default agent's CPU recipe (agent/weights/default/MODEL_CARD.md), command by command.
-# About 1.5 hours on 2 cores; every step resumes when run again (generation skips finished
+# About 2 hours on 2 cores; every step resumes when run again (generation skips finished
 # scenarios, training resumes its run folder, evaluation and DAgger skip what is complete).
 # OUT (default: recipe_out) holds routes, datasets, runs and evaluations.
 set -euo pipefail
@@ -36,6 +36,22 @@ drivecot-dagger --init "$OUT/runs/base" --data "$OUT/data/standing" "$OUT/data/m
     --routes "$OUT/train104.xml" --out "$OUT/dagger" --rounds 2 --beta 0.3 \
     --gen-config "$HERE/on_policy.json" --epochs 3 --set waypoint_weight=1.0
 
-# 5. Closed loop on the built-in eval set over 3 world seeds.
-drivecot-eval --agent "ckpt:$OUT/dagger/round2/run/best.pt" --routes eval --repetitions 3 \
+# 5. A round on parking exits (the agent did not pull out of parking spots: 22 of the ~950
+#    scenarios so far start in one): routes holding only ParkingExit, the expert driving
+#    from the spot (standing starts) and round 2's agent driving with the expert in shadow
+#    (beta 0.2), then 3 epochs on all six datasets.
+drivecot-routes generate --n 40 --seed 301 --split train --types ParkingExit --out "$OUT/pe301.xml"
+drivecot-routes generate --n 40 --seed 302 --split train --types ParkingExit --out "$OUT/pe302.xml"
+drivecot-generate --routes "$OUT/pe301.xml" --out "$OUT/data/parking" --workers 2 \
+    --config "$HERE/standing_starts.json"
+drivecot-generate --routes "$OUT/pe302.xml" --out "$OUT/data/parking_on_policy" --workers 2 \
+    --config "$HERE/on_policy.json" --driver "ckpt:$OUT/dagger/round2/run/best.pt" \
+    --beta 0.2 --round 3 --seed 1
+drivecot-train --data "$OUT/data/standing" "$OUT/data/moving" "$OUT/dagger/round1/data" \
+    "$OUT/dagger/round2/data" "$OUT/data/parking" "$OUT/data/parking_on_policy" \
+    --config "$OUT/dagger/round2/run/config.json" --init "$OUT/dagger/round2/run/best.pt" \
+    --out "$OUT/runs/parking" --epochs 3 --batch-size 32 --lr 1e-4 --workers 0
+
+# 6. Closed loop on the built-in eval set over 3 world seeds.
+drivecot-eval --agent "ckpt:$OUT/runs/parking/best.pt" --routes eval --repetitions 3 \
     --workers 2 --out "$OUT/eval_x3"
