@@ -143,17 +143,26 @@ def _process(fn: Callable, items: Iterable, workers: int, group: Group | None,
 
 def _pool_run(fn: Callable, plan: Affinity, workers: int) -> Iterator[Outcome]:
     """Run `plan` on one pool until it is done (returns []) or the pool breaks (returns the
-    items that were running; the rest stay in `plan`)."""
+    items that were running or being handed over; the rest stay in `plan`)."""
     with ProcessPoolExecutor(workers, mp_context=_start_method(fn), initializer=_init_worker,
                              initargs=(os.getpid(),)) as pool:
         running: dict[Future, tuple[Hashable, Any]] = {}  # future -> (group, item)
 
-        def submit(worker: int | None) -> None:
+        def submit(worker: int | None) -> Any:
+            """Hand the next item to the pool; the item itself when the pool is broken."""
             key, item = plan.take(worker)
-            running[pool.submit(_in_worker, fn, item)] = key, item
+            try:
+                running[pool.submit(_in_worker, fn, item)] = key, item
+            except BrokenProcessPool:  # it broke since the last result came back
+                return item
+            return None
+
+        def lost(*items: Any) -> list:
+            return [*items, *(it for _, it in running.values())]
 
         while plan and len(running) < workers:
-            submit(None)
+            if (refused := submit(None)) is not None:
+                return lost(refused)
         while running:
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for fut in done:
@@ -161,10 +170,11 @@ def _pool_run(fn: Callable, plan: Affinity, workers: int) -> Iterator[Outcome]:
                 try:
                     worker, result, err = fut.result()
                 except BrokenProcessPool:  # a worker died: every running future is lost
-                    return [item, *(it for _, it in running.values())]
+                    return lost(item)
                 plan.done(worker, key)
-                if plan:  # the worker that finished is the one free to take the next item
-                    submit(worker)
+                if plan and (refused := submit(worker)) is not None:
+                    yield item, result, err
+                    return lost(refused)
                 yield item, result, err
     return []
 
