@@ -1,6 +1,6 @@
 """`drivecot-routes`: inspect and generate route files.
 
-    drivecot-routes inspect FILE                      one JSON object describing the file
+    drivecot-routes inspect FILE|train|val|test|eval  one JSON object describing the routes
     drivecot-routes generate --n N --seed S --out FILE [--split train] [--types T1,T2]
 
 Errors (a malformed file, a bad argument) print the message on stderr and exit with status 1.
@@ -11,11 +11,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from scenarios.route_file import RouteSpec, read_routes, write_routes
-from scenarios.route_sets import SPLITS, generate_routes, scenario_types
+from scenarios.route_sets import SPLITS, builtin_routes, generate_routes, scenario_types
 from sim.sensors.weather import time_of_day
 
 WEATHER_FIELDS = ("cloudiness", "precipitation", "precipitation_deposits", "wetness",
@@ -41,9 +43,14 @@ def route_summary(route: RouteSpec) -> dict[str, Any]:
 
 
 def inspect_file(path: str) -> dict[str, Any]:
-    """The `inspect` JSON object of a route file."""
-    routes = read_routes(path)
+    """The `inspect` JSON object of a route file, or of a built-in set by name (train / val /
+    test / eval, as drivecot-generate and drivecot-eval take them), with the count of each
+    scenario type."""
+    routes = builtin_routes(path) if path in SPLITS and not Path(path).is_file() else \
+        read_routes(path)
+    types = Counter(s.type for r in routes for s in r.scenarios)
     return {"file": path, "num_routes": len(routes),
+            "scenario_types": dict(sorted(types.items())),
             "routes": [route_summary(r) for r in routes]}
 
 
@@ -51,7 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="drivecot-routes", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     p_in = sub.add_parser("inspect", help="print one JSON object describing a route file")
-    p_in.add_argument("file")
+    p_in.add_argument("file", help="a route file or a built-in set: train, val, test, eval")
     p_gen = sub.add_parser("generate", help="generate a route set into a route file")
     p_gen.add_argument("--n", type=int, required=True, help="number of routes")
     p_gen.add_argument("--seed", type=int, required=True, help="generator seed")

@@ -134,3 +134,11 @@ def test_generated_scenarios_are_never_left_out_at_run_time():
     for r in routes:
         res = run_spec(r, make_driver("idm"), seed=1, max_s=0.05, vehicles=20, pedestrians=10)
         assert res.results["scenarios_left_out"] == [], r.id
+
+
+def test_inspect_takes_the_built_in_set_names_and_counts_types(capsys):
+    assert main(["inspect", "eval"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["num_routes"] == BUILTIN_SETS["eval"][0]
+    assert sum(d["scenario_types"].values()) == sum(r["num_scenarios"] for r in d["routes"])
+    assert d["scenario_types"]["ParkingExit"] == 2
