@@ -14,6 +14,7 @@ logged step ({"epoch", "step", "lr", "samples_per_s", loss terms}) and per epoch
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -43,6 +44,7 @@ from agent.eval_open import evaluate, macro_f1
 from agent.features import model_split
 from agent.losses import agent_loss
 from agent.model import DriveCoTAgent, model_inputs
+from sim.fields import check_field_types
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,30 @@ class TrainConfig:
     workers: int = 2
     log_every: int = 50
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_field_types(self)
+
+
+TRAIN_CONFIG = "train_config.json"
+RESULT_FREE = ("epochs", "workers", "log_every")  # what a resume may change (more epochs)
+
+
+def check_train_config(run: Path, tcfg: TrainConfig) -> None:
+    """Keep `tcfg` in the run folder (train_config.json); refuse to resume a run trained with
+    other settings, naming the field (a resume may train more epochs, with other workers and
+    log cadence)."""
+    path = Path(run) / TRAIN_CONFIG
+    now = dataclasses.asdict(tcfg)
+    if path.exists():
+        old = json.loads(path.read_text())
+        for k, v in now.items():
+            if k not in RESULT_FREE and k in old and old[k] != v:
+                raise SystemExit(f"drivecot-train: {run} was trained with {k} = {old[k]!r}, "
+                                 f"not {v!r}: resume with the same settings or use another "
+                                 f"--out")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(now, indent=1))
 
 
 def _distributed() -> tuple[int, int, torch.device]:
@@ -77,6 +103,8 @@ def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
           init: Path | None = None) -> DriveCoTAgent:
     """Trains (or resumes the run in `run`) and returns the trained model."""
     rank, world, device = _distributed()
+    if rank == 0:
+        check_train_config(run, tcfg)
     torch.manual_seed(tcfg.seed)
     model = DriveCoTAgent(cfg).to(device)
     if init is not None:  # fine-tuning: start from another run's weights (same architecture)

@@ -1,5 +1,6 @@
 import json
 
+import pytest
 import torch
 from torch.utils.data import DataLoader
 
@@ -33,9 +34,13 @@ def test_train_saves_plain_checkpoints_logs_metrics_and_resumes(tmp_path):
     assert [r["epoch"] for r in epochs] == [0, 1] and epochs[1]["val"]["samples"] == 4
     assert len(logged) == 4 and "epoch 2/2" in logged[-1]
 
-    train(cfg, TrainConfig(epochs=3, batch_size=4, workers=0), data, run, log=logged.append)
+    with pytest.raises(SystemExit, match=r"trained with lr = 0\.003, not 0\.0001"):
+        train(cfg, TrainConfig(epochs=3, batch_size=4, workers=0), data, run)
+    train(cfg, TrainConfig(epochs=3, batch_size=4, lr=3e-3, workers=0), data, run,
+          log=logged.append)  # more epochs: a resume
     assert "resuming" in logged[4]
     assert [r["epoch"] for r in _rows(run) if "train_loss" in r] == [0, 1, 2]
+    assert json.loads((run / "train_config.json").read_text())["epochs"] == 3
 
 
 def test_evaluate_gives_table_2_on_a_loader():
@@ -54,3 +59,8 @@ def test_config_from_name_or_file_with_overrides(tmp_path):
     path.write_text(json.dumps(tiny_config().to_dict()))
     cfg = _config(str(path), ["image_hw=[64, 96]"])
     assert cfg.image_hw == (64, 96) and cfg.d_model == 32
+
+
+def test_train_config_types_are_checked():
+    with pytest.raises(ValueError, match="TrainConfig: lr = '1e-4' must be float"):
+        TrainConfig(lr="1e-4")
