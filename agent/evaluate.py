@@ -68,7 +68,13 @@ from scenarios.evaluation import (
 from scenarios.metrics import route_results
 from scenarios.route_file import RouteSpec, read_routes, routes_to_xml
 from scenarios.route_sets import SPLITS, builtin_routes
-from scenarios.runner import DRIVERS, RESULTS_NAME, run_spec
+from scenarios.runner import (
+    DRIVERS,
+    RESULTS_NAME,
+    ROUTE_PEDESTRIANS,
+    ROUTE_VEHICLES,
+    run_spec,
+)
 
 SUMMARY_NAME = "summary.json"
 ON_POLICY_NAME = "cot_on_policy.json"
@@ -87,8 +93,8 @@ class EvalJob:
     agent_config: str
     out: str
     seed: int = 0
-    vehicles: int = 30
-    pedestrians: int = 15
+    vehicles: int = ROUTE_VEHICLES
+    pedestrians: int = ROUTE_PEDESTRIANS
     blocked_s: float = 180.0
     max_s: float | None = None
     video: bool = False
@@ -279,8 +285,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repetitions", type=int, default=1,
                     help="runs of each route, the k-th with world seed S + k (the "
                          "leaderboard's --repetitions)")
-    ap.add_argument("--vehicles", type=int, default=30, help="background vehicles")
-    ap.add_argument("--pedestrians", type=int, default=15)
+    ap.add_argument("--vehicles", type=int, default=ROUTE_VEHICLES, help="background vehicles")
+    ap.add_argument("--pedestrians", type=int, default=ROUTE_PEDESTRIANS)
     ap.add_argument("--blocked-s", type=float, default=180.0,
                     help="end a route after the ego stood this long (s)")
     ap.add_argument("--max-s", type=float, default=None, help="cap on simulated s per route")

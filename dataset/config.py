@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dataset.schema import VIEWS
+from scenarios.runner import ROUTE_PEDESTRIANS, ROUTE_VEHICLES
 from sim.fields import check_field_types
 from sim.sensors.camera import RIG_TABLE, CameraSpec, rig
 from sim.sensors.lidar import LidarSpec
@@ -46,8 +47,8 @@ class GenerateConfig:
     cameras: tuple[str, ...] = VIEWS
     lidar: bool = True
     jpeg_quality: int = 90
-    vehicles: int = 30
-    pedestrians: int = 15
+    vehicles: int = ROUTE_VEHICLES
+    pedestrians: int = ROUTE_PEDESTRIANS
     lead_m: float = 40.0
     start_speed_share: float = 0.8
     trigger_timeout_s: float = 60.0

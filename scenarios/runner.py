@@ -72,6 +72,8 @@ StepHook = Callable[[World, "Driver", Sequence["Scenario"], tuple[float, float, 
 LOG_SCHEMA = "drivecot.runlog/1"
 LOG_NAME = "run_log.npz"
 RESULTS_NAME = "results.json"
+ROUTE_VEHICLES = 30  # background traffic of a route run (drivecot-run / -eval / -generate)
+ROUTE_PEDESTRIANS = 15
 STOPPED = "stopped"  # termination when the step hook ends the run
 
 
@@ -409,7 +411,8 @@ class TownError(ValueError):
 
 
 def run_spec(spec, driver: Driver, seed: int = 0, out_dir: Path | str | None = None, *,
-             vehicles: int = 30, pedestrians: int = 15, weather: str | None = None,
+             vehicles: int = ROUTE_VEHICLES, pedestrians: int = ROUTE_PEDESTRIANS,
+             weather: str | None = None,
              criteria_config: CriteriaConfig | None = None, max_s: float | None = None,
              driver_name: str | None = None, on_step: StepHook | None = None,
              route_id: str | None = None,
@@ -448,8 +451,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-s", type=float, default=None, help="cap on simulated time (s)")
-    ap.add_argument("--vehicles", type=int, default=30)
-    ap.add_argument("--pedestrians", type=int, default=15)
+    ap.add_argument("--vehicles", type=int, default=ROUTE_VEHICLES)
+    ap.add_argument("--pedestrians", type=int, default=ROUTE_PEDESTRIANS)
     ap.add_argument("--weather", default=None,
                     help="weather preset for the whole run (default: the route's weather "
                          "keyframes, interpolated along the route)")
