@@ -58,6 +58,7 @@ import numpy as np
 
 from scenarios.criteria import AGENT_CRASHED, MAX_TIME, Criteria, CriteriaConfig, Infraction
 from scenarios.deadline import LEADERBOARD_TIMEOUT_S, Watchdog
+from scenarios.evaluation import scenario_type
 from scenarios.metrics import route_results
 from sim.config import SUB_CONFIGS, WorldConfig
 from sim.follower import RouteFollower
@@ -260,8 +261,7 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     def leave_out(sc, e: ValueError) -> None:
         print(f"{prog()}: route {route_id}: scenario left out: {e}", file=sys.stderr)
         left_out.append({"name": str(getattr(sc, "name", type(sc).__name__)),
-                         "type": str(getattr(sc, "TYPE", "") or type(sc).__name__),
-                         "reason": str(e)})
+                         "type": scenario_type(sc), "reason": str(e)})
 
     world = world or World(world_config)
     start_xy, start_h = np.asarray(route.points[0], float), float(route.heading[0])
