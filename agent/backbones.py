@@ -219,6 +219,21 @@ class PretrainedVideoNet(nn.Module):
         """frames float (N, 3, H, W) in [0, 1] -> trunk features (N, C_k, H/32, W/32)."""
         return self.trunk(frames)
 
+    def widened_fuse(self, coarse_weight: torch.Tensor) -> torch.Tensor:
+        """The fusion's input weights of a single-scale trunk (out, T * 320, 1, 1) laid
+        out for this multiscale one (out, T * (448 + 320), 1, 1): each frame's 320 channels
+        keep their weights, its stride-16 channels (first in the frame's block: FrozenTrunk)
+        start at zero, so the widened network computes what the single-scale one does."""
+        out, wide = self.fuse[0].weight.shape[:2]
+        t = coarse_weight.shape[1] // 320
+        if self.trunk.fine is None or coarse_weight.shape[1] != t * 320 or wide % t:
+            raise ValueError(f"widened_fuse: weights {tuple(coarse_weight.shape)} are no "
+                             f"single-scale fusion for this {tuple(self.fuse[0].weight.shape)}")
+        fine = wide // t - 320
+        w = coarse_weight.new_zeros(out, t, fine + 320, *coarse_weight.shape[2:])
+        w[:, :, fine:] = coarse_weight.view(out, t, 320, *coarse_weight.shape[2:])
+        return w.flatten(1, 2)
+
     def from_features(self, features: torch.Tensor) -> torch.Tensor:
         """Trunk features (N, T, C_k, h, w) (any float dtype) -> (N, out_channels, h, w)."""
         n, t = features.shape[:2]

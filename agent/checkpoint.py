@@ -59,6 +59,20 @@ def load_model(path: str | Path, map_location: str | torch.device = "cpu") -> Dr
     return model.eval()
 
 
+FUSE_WEIGHT = "backbone.fuse.0.weight"
+
+
+def init_state(model: DriveCoTAgent, source: DriveCoTAgent) -> dict[str, torch.Tensor]:
+    """The state dict that starts `model` from another run's `source` (drivecot-train
+    --init): the source's tensors, all of the same shape; a `multiscale` EfficientNet model
+    may start from a single-scale one, its fusion widened (`PretrainedVideoNet.widened_fuse`:
+    it then computes what the source does, and training adds the stride-16 features)."""
+    state = source.state_dict()
+    if model.cfg.multiscale and not source.cfg.multiscale and FUSE_WEIGHT in state:
+        state[FUSE_WEIGHT] = model.backbone.widened_fuse(state[FUSE_WEIGHT])
+    return state
+
+
 def save_train_state(run: Path, state: dict[str, Any]) -> None:
     _save(state, run / STATE_FILE)
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -43,6 +44,7 @@ from expert.route_view import RouteView, to_ego
 from sim.map import Map
 from sim.route import Route
 from sim.sensors.camera import CameraSpec, rig
+from sim.sensors.lidar import LidarSpec, scan_world
 from sim.sensors.suite import SensorSuite
 from sim.types import LightState
 
@@ -62,10 +64,20 @@ class DriverConfig:
     is predicted, the sign counts as cleared, as the expert clears it, and stop-sign hazards
     are ignored for the next `stop_clear_m` of travel (a clip cannot show that it stopped).
 
+    Hold: the target speed is the lowest of the inferences' targets over the last `hold_s`
+    (the current one included), so a hazard or a brake the learned heads see in one frame
+    and miss in the next still slows the car: frame-to-frame flicker between braking and the
+    limit otherwise lets the PID creep into what it brakes for. 0 turns it off.
+
     The creep safety net (`creep`, as TransFuser++'s): after `creep_after_s` at rest with no
     hazard the driver trusts (a light hazard whose light its light-state head sees red or
     yellow; a stop sign not yet cleared), it drives
-    at `creep_kmh` for `creep_s`, unless its predicted ahead vehicle is within `creep_clear_m`.
+    at `creep_kmh` for `creep_s`, unless something is in the box ahead: its predicted ahead
+    vehicle within `creep_clear_m`, or (`creep_lidar`) a LiDAR return (sim.sensors.lidar's
+    default roof mount, scanned only while the net would creep) between the front bumper and
+    `creep_clear_m` ahead of it, within `creep_box_margin_m` of the ego's width on each side
+    and at least `creep_box_min_z_m` above the ground: parked cars, props and actors that are
+    no "ahead vehicle" of the CoT, which the net would otherwise push into.
     """
 
     every_ticks: int = 5
@@ -75,11 +87,15 @@ class DriverConfig:
     prior_correction: bool = False
     full_stop_mps: float = 0.1
     stop_clear_m: float = 25.0
+    hold_s: float = 0.5
     creep: bool = True
     creep_after_s: float = 15.0
     creep_s: float = 2.0
     creep_kmh: float = 6.0
     creep_clear_m: float = 5.0
+    creep_lidar: bool = True
+    creep_box_margin_m: float = 0.3
+    creep_box_min_z_m: float = 0.3
 
     def __post_init__(self) -> None:
         if self.every_ticks < 1 or FRAME_GAP_TICKS % self.every_ticks:
@@ -129,6 +145,7 @@ class CoTDriver:
     def __init__(self, config: DriverConfig | None = None):
         self.config = config or DriverConfig()
         self.expert_cfg = ExpertConfig()
+        self.lidar = LidarSpec()
         self.last_cot: CoT | None = None
 
     def reset(self, world_map: Map, route: Route) -> None:
@@ -142,6 +159,7 @@ class CoTDriver:
         self.last_cot = None
         self.stop_cleared_at: np.ndarray | None = None  # ego xy where it stopped for a sign
         self.rest_ticks = 0  # consecutive ticks at rest
+        self.recent: list[tuple[float, float]] = []  # (t s, target km/h) of recent inferences
         self.creep_ticks = 0  # ticks of creeping left
 
     def _infer(self, world, kmh: float, nav: Navigation) -> None:
@@ -169,8 +187,29 @@ class CoTDriver:
             cot = replace(cot, final_decision=final, target_speed_kmh=target)
         return cot
 
-    def _creep_kmh(self, target_kmh: float, speed_mps: float) -> float:
-        """The target speed with the creep safety net applied (DriverConfig)."""
+    def _held_kmh(self, t: float) -> float:
+        """The lowest target of the inferences of the last `hold_s` (DriverConfig), the one
+        just made (at world time `t`) included."""
+        self.recent = [(s, v) for s, v in self.recent if s > t - self.config.hold_s - 1e-9]
+        self.recent.append((t, self.target_kmh))
+        return min(v for _, v in self.recent)
+
+    def _box_occupied(self, world) -> bool:
+        """Whether a LiDAR return lies in the creep box ahead of the ego (DriverConfig)."""
+        c, ego, spec = self.config, world.config.ego, self.lidar
+        pts = scan_world(world, spec)  # sensor frame; the mount is level and faces forward
+        x, y, z = pts[:, 0] + spec.x, pts[:, 1] + spec.y, pts[:, 2] + spec.z  # ego frame
+        front = ego.length_m / 2
+        inside = ((x > front) & (x < front + c.creep_clear_m)
+                  & (np.abs(y) < ego.width_m / 2 + c.creep_box_margin_m)
+                  & (z > c.creep_box_min_z_m))
+        return bool(inside.any())
+
+    def _creep_kmh(self, target_kmh: float, speed_mps: float,
+                   box_occupied: Callable[[], bool]) -> float:
+        """The target speed with the creep safety net applied (DriverConfig);
+        `box_occupied()` says whether the LiDAR sees something in its box (asked only while
+        the net would creep)."""
         c, cot = self.config, self.last_cot
         if not c.creep or cot is None:
             return target_kmh
@@ -178,6 +217,9 @@ class CoTDriver:
         red = cot.light_state in (LightState.RED, LightState.YELLOW)  # both light heads agree
         trusted = (cot.light_hazard and red) or cot.stop_sign_hazard
         blocked = cot.ahead_exists and cot.ahead_distance_m < c.creep_clear_m
+        waiting = self.creep_ticks > 0 or self.rest_ticks * self.dt >= c.creep_after_s
+        if waiting and not (trusted or blocked) and c.creep_lidar:
+            blocked = box_occupied()
         if trusted or blocked:
             self.creep_ticks = 0
         elif self.rest_ticks * self.dt >= c.creep_after_s:
@@ -195,13 +237,14 @@ class CoTDriver:
         if self.tick % self.config.every_ticks == 0 or self.plan_world is None:
             self._infer(world, kmh, navigation(world, self.view, self.in_junction,
                                                self.expert_cfg, world.config.ego.length_m / 2))
+            self.held_kmh = self._held_kmh(world.t)
         self.tick += 1
         ahead = to_ego(self.plan_world, e.xy, e.heading)
         k = int(np.argmax(ahead[:, 0] > 1.0)) if np.any(ahead[:, 0] > 1.0) else len(ahead) - 1
         wx, wy = ahead[k]
         steer_scale = self.expert_cfg.carla_max_steer_rad / world.config.ego.max_steer_rad
-        return pid_control(self.lon, self.lat, self._creep_kmh(self.target_kmh, e.speed), kmh,
-                           math.atan2(wy, wx), steer_scale)
+        target = self._creep_kmh(self.held_kmh, e.speed, lambda: self._box_occupied(world))
+        return pid_control(self.lon, self.lat, target, kmh, math.atan2(wy, wx), steer_scale)
 
 
 class CheckpointDriver(CoTDriver):

@@ -33,6 +33,7 @@ from agent.augment import StaticVideoAugment
 from agent.calibration import calibrate, save_calibration
 from agent.checkpoint import (
     BEST_FILE,
+    init_state,
     load_model,
     load_train_state,
     save_model,
@@ -107,8 +108,8 @@ def train(cfg: AgentConfig, tcfg: TrainConfig, train_set: Dataset, run: Path,
         check_train_config(run, tcfg)
     torch.manual_seed(tcfg.seed)
     model = DriveCoTAgent(cfg).to(device)
-    if init is not None:  # fine-tuning: start from another run's weights (same architecture)
-        model.load_state_dict(load_model(init, device).state_dict())
+    if init is not None:  # fine-tuning: start from another run's weights (agent.checkpoint)
+        model.load_state_dict(init_state(model, load_model(init, device)))
     sampler = DistributedSampler(train_set, shuffle=True, seed=tcfg.seed) if world > 1 else None
     batches = clip_loader(train_set, batch_size=tcfg.batch_size, shuffle=sampler is None,
                           sampler=sampler, num_workers=tcfg.workers, drop_last=True,

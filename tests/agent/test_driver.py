@@ -158,19 +158,65 @@ def test_a_stop_sign_is_cleared_by_a_full_stop(tmp_path):
 
 
 def test_creep_after_a_long_untrusted_stop_and_never_at_a_red_light(tmp_path):
-    for config, cot, creeps in ((DriverConfig(), _cot(collision_hazard=True), True),
-                                (DriverConfig(creep=False), _cot(collision_hazard=True), False),
-                                (DriverConfig(), _cot(light_hazard=True, light_state=3), False),
-                                (DriverConfig(), _cot(light_hazard=True), True),  # no red seen
-                                (DriverConfig(), _cot(ahead_exists=True, ahead_distance_m=3.0,
-                                                      ahead_decision=4), False)):
+    clear, occupied = (lambda: False), (lambda: True)
+    for config, cot, box, creeps in (
+            (DriverConfig(), _cot(collision_hazard=True), clear, True),
+            (DriverConfig(creep=False), _cot(collision_hazard=True), clear, False),
+            (DriverConfig(), _cot(light_hazard=True, light_state=3), clear, False),
+            (DriverConfig(), _cot(light_hazard=True), clear, True),  # no red seen
+            (DriverConfig(), _cot(ahead_exists=True, ahead_distance_m=3.0, ahead_decision=4),
+             clear, False),
+            (DriverConfig(), _cot(collision_hazard=True), occupied, False),  # LiDAR box
+            (DriverConfig(creep_lidar=False), _cot(collision_hazard=True), occupied, True)):
         d = CheckpointDriver(_run(tmp_path / str(len(list(tmp_path.iterdir())))), config)
         _drive(d, 1)
         d.last_cot, d.rest_ticks = cot, 0
+        asked = []
         wait = round(config.creep_after_s / d.dt)
-        targets = [d._creep_kmh(0.0, 0.0) for _ in range(wait + 5)]
+        def ask(box=box, asked=asked) -> bool:
+            asked.append(1)
+            return box()
+
+        targets = [d._creep_kmh(0.0, 0.0, ask) for _ in range(wait + 5)]
         assert targets[: wait - 1] == [0.0] * (wait - 1)
         assert (targets[-1] == config.creep_kmh) is creeps
+        assert len(asked) <= 6  # the LiDAR is scanned only once the net would creep
+
+
+def test_the_creep_box_sees_a_parked_car_ahead_and_not_one_beside(tmp_path):
+    """The LiDAR box: a car 2 m ahead of the front bumper (or overlapping the ego's width by
+    0.2 m) blocks the creep; one a lane to the side, or 8 m ahead, does not."""
+    from sim.types import ActorKind
+
+    d = CheckpointDriver(_run(tmp_path))
+    world = World(WorldConfig(map="urban", vehicles_count=0, pedestrians_count=0))
+    route = random_route(world.map, np.random.default_rng(0), 200.0)
+    xy, h = route.points[0], float(route.heading[0])
+    world.reset(0, xy, h)
+    d.reset(world.map, route)
+    fwd, right = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
+    ego = world.config.ego
+    for ahead_m, side_m, blocks in ((2.0, 0.0, True), (2.0, 1.8, True), (2.0, 3.5, False),
+                                    (8.0, 0.0, False)):
+        world.reset(0, xy, h)
+        at = xy + fwd * (ego.length_m + ahead_m) + right * side_m
+        world.script_crossing(ActorKind.VEHICLE, at, at + fwd, 0.0, delay_s=100.0)
+        assert d._box_occupied(world) is blocks, (ahead_m, side_m)
+
+
+def test_a_brake_holds_for_hold_s_over_the_next_inferences(tmp_path):
+    """Inferences 0.25 s apart: a brake seen once keeps the target at 0 for hold_s, then the
+    lowest target of the inferences still inside the window decides; hold_s 0 is off."""
+    for hold_s, expected in ((0.5, [50.0, 0.0, 0.0, 0.0, 30.0, 30.0]),
+                             (0.0, [50.0, 0.0, 50.0, 50.0, 30.0, 50.0])):
+        d = CheckpointDriver(_run(tmp_path / str(hold_s)), DriverConfig(hold_s=hold_s))
+        _drive(d, 1)
+        d.recent = []
+        held = []
+        for k, target in enumerate((50.0, 0.0, 50.0, 50.0, 30.0, 50.0)):
+            d.target_kmh = target
+            held.append(d._held_kmh(10.0 + 0.25 * k))
+        assert held == expected
 
 
 def test_the_shipped_default_agent_loads_and_drives():

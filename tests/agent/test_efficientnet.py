@@ -103,3 +103,27 @@ def test_multiscale_features_fold_the_stride_16_block_in():
     with pytest.raises(ValueError, match="multiscale features need a frozen trunk"):
         DriveCoTAgent(get_config("cpu-effnet", pretrained=False, multiscale=True,
                                  trainable_blocks=1))
+
+
+def test_a_multiscale_model_starts_from_a_single_scale_run_computing_the_same():
+    """drivecot-train --init of a multiscale model from a single-scale one
+    (agent.checkpoint.init_state): every output equal at the start; other mismatches fail."""
+    from agent.checkpoint import init_state
+
+    torch.manual_seed(0)
+    coarse = DriveCoTAgent(get_config("cpu-effnet", pretrained=False)).eval()
+    wide = DriveCoTAgent(get_config("cpu-effnet", pretrained=False, multiscale=True)).eval()
+    wide.load_state_dict(init_state(wide, coarse))
+    frames = torch.randint(0, 256, (3, 3, 128, 224), dtype=torch.uint8)  # 3 views, 1 frame
+    with torch.inference_mode():
+        fc, fw = coarse.frame_features(frames), wide.frame_features(frames)
+        args = (torch.full((1,), 20.0), torch.tensor([4]), torch.tensor([[30.0, 1.0]]))
+        oc = coarse(torch.stack([fc] * 3, dim=1)[None], *args)
+        ow = wide(torch.stack([fw] * 3, dim=1)[None], *args)
+    for k in oc:
+        assert torch.allclose(oc[k], ow[k], atol=1e-4), k
+    with pytest.raises(ValueError, match="no single-scale fusion"):
+        wide.backbone.widened_fuse(torch.zeros(256, 100, 1, 1))
+    other = DriveCoTAgent(get_config("cpu-effnet", pretrained=False, d_model=64))
+    with pytest.raises(RuntimeError, match="size mismatch"):
+        wide.load_state_dict(init_state(wide, other))
