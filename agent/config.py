@@ -146,3 +146,13 @@ def _cpu_effnet() -> AgentConfig:
     return replace(CONFIGS["cpu-small"], backbone="effnet_lite0", backbone_widths=(256,),
                    pretrained=True, n_views=3,
                    views=("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT"), focal_alpha=0.5)
+
+
+@register_config("cpu-effnet-ms")
+def _cpu_effnet_ms() -> AgentConfig:
+    """`cpu-effnet` with the trunk's stride-16 features folded into its 4x7 map (`multiscale`:
+    each cell also holds its 2x2 stride-16 cells' 112 channels, so lights, signs and people
+    a few pixels tall keep their detail); the same tokens, a wider temporal fusion.
+    `drivecot-train --init` starts it from a `cpu-effnet` run, computing what that run does
+    (agent.checkpoint.init_state)."""
+    return replace(CONFIGS["cpu-effnet"], multiscale=True)

@@ -2,11 +2,12 @@
 step (network forward, the CoT record built from the predictions and the expert's `decide`).
 
 `cpu-small` at its resolution (128x224) and `paper` at 384x704 (null when torchvision, the
-extra `video`, is not installed). `cpu-effnet` (the default recipe: a frozen trunk) as the
-closed-loop driver runs it: the trunk on the new frame's views only (the clip's older frames
+extra `video`, is not installed). `cpu-effnet` and `cpu-effnet-ms` (the default recipe's:
+a frozen trunk, single-scale and multiscale) as the closed-loop driver runs them: the trunk on the new frame's views only (the clip's older frames
 were computed at their own inference), then the rest on the clip's trunk features.
 Random weights and images: speed does not depend on them.
-Prints one JSON object as its last line: cpu_small_fps, cpu_effnet_fps, paper_fps (median
+Prints one JSON object as its last line: cpu_small_fps, cpu_effnet_fps, cpu_effnet_ms_fps,
+paper_fps (median
 over the timed steps), parameter counts, device.
 """
 
@@ -89,10 +90,12 @@ def main() -> None:
     torch.manual_seed(0)
     small_fps, small_params = fps("cpu-small", args.steps)
     effnet_fps, effnet_params = fps_frozen("cpu-effnet", args.steps)
+    ms_fps, ms_params = fps_frozen("cpu-effnet-ms", args.steps)
     paper_fps, paper_params = (fps("paper", args.paper_steps)
                                if importlib.util.find_spec("torchvision") else (None, None))
     print(json.dumps({
         "cpu_small_fps": round(small_fps, 1), "cpu_effnet_fps": round(effnet_fps, 1),
+        "cpu_effnet_ms_fps": round(ms_fps, 1), "cpu_effnet_ms_params": ms_params,
         "paper_fps": None if paper_fps is None else round(paper_fps, 3),
         "cpu_small_params": small_params, "cpu_effnet_params": effnet_params,
         "paper_params": paper_params,

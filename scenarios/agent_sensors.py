@@ -5,12 +5,14 @@ Declarations: dicts with "type" and "id" and, by type (CARLA's sensor frame: x f
 z up, m; roll / pitch / yaw degrees, yaw positive turning right: the ego frame):
 - sensor.camera.rgb: x, y, z, roll, pitch, yaw, width, height (px, integers > 0), fov
   (horizontal, degrees, in (0, 180)) -> (frame, (height, width, 4) uint8 BGRA, alpha 255);
-- sensor.lidar.ray_cast: x, y, z (> 0), roll, pitch, yaw; optional channels, range (m),
-  upper_fov / lower_fov (degrees), points_per_second with rotation_frequency (Hz, default 10:
-  points per channel per turn = points_per_second / channels / rotation_frequency); defaults
-  `sim.sensors.lidar.LidarSpec`'s (32 channels, 85 m, +10 / -30 degrees, 0.4 degree columns)
-  -> (frame, (N, 4) float32 x, y, z m in the sensor frame and intensity); one full turn per
-  tick (CARLA's leaderboard LiDAR turns at 10 Hz, half a turn per 20 Hz tick);
+- sensor.lidar.ray_cast: x, y, z (> 0), roll, pitch, yaw; every other attribute is the
+  leaderboard's, whatever the agent declares, as its agent wrapper sets them (`LB_LIDAR`: 64
+  channels, 85 m, +10 / -30 degrees, 600,000 points/s at 10 Hz) -> (frame, (N, 4) float32 x,
+  y, z m in the sensor frame and intensity): as CARLA's LiDAR at 20 Hz ticks, each tick holds
+  the half turn swept since the last (azimuths [180 k, 180 k + 180) degrees at frame k, from
+  straight ahead turning right), with CARLA's drop-off (a general share of the rays, and
+  below an intensity limit a share rising linearly to its zero-intensity rate, on CARLA's
+  intensity exp(-attenuation * range)) drawn from the `noise` generator;
 - sensor.other.gnss: x, y, z, roll, pitch, yaw -> (frame, (3,) float64 lat, lon degrees,
   altitude m) of the mount's position (`scenarios.agent_api.gnss_of`);
 - sensor.other.imu: x, y, z, roll, pitch, yaw -> (frame, (7,) float64 accelerometer x, y, z
@@ -49,15 +51,57 @@ MOUNT = ("x", "y", "z", "roll", "pitch", "yaw")
 REQUIRED: dict[str, tuple[str, ...]] = {
     CAMERA: (*MOUNT, "width", "height", "fov"), LIDAR: MOUNT, GNSS: MOUNT, IMU: MOUNT,
     SPEEDOMETER: ()}
-LIDAR_KEYS = {"channels": "channels", "range": "range_m", "upper_fov": "upper_fov_deg",
-              "lower_fov": "lower_fov_deg"}
-LIDAR_ROTATION_HZ = 10.0  # CARLA's default rotation_frequency
 GRAVITY_MPS2 = 9.81
 MAX_MOUNT_RADIUS_M = 3.0  # the leaderboard's MAX_ALLOWED_RADIUS_SENSOR
 LIMITS = {CAMERA: 8, LIDAR: 2, GNSS: 1, IMU: 1, SPEEDOMETER: 1}  # the leaderboard's, per track
 QUALIFIER_LIMITS = {CAMERA: 4, LIDAR: 1, GNSS: 1, IMU: 1, SPEEDOMETER: 1}
 GNSS_NOISE_DEG = 0.000005  # lat / lon stddev (the leaderboard's; altitude: the same in m)
 IMU_NOISE = np.array([0.001, 0.001, 0.015, 0.001, 0.001, 0.001])  # accel x y z, gyro x y z
+
+
+@dataclass(frozen=True)
+class LeaderboardLidar:
+    """The ray_cast attributes the leaderboard sets on every agent LiDAR
+    (leaderboard/autoagents/agent_wrapper.py), in our units."""
+
+    channels: int = 64
+    range_m: float = 85.0
+    upper_fov_deg: float = 10.0
+    lower_fov_deg: float = -30.0
+    points_per_second: int = 600_000
+    rotation_hz: float = 10.0
+    attenuation_per_m: float = 0.004
+    dropoff_general_rate: float = 0.45
+    dropoff_intensity_limit: float = 0.8
+    dropoff_zero_intensity: float = 0.4
+
+    def spec(self, sid: str, mount: dict[str, float]) -> LidarSpec:
+        """The LidarSpec of a sensor at `mount`: a full turn of points_per_second /
+        rotation_hz points over the channels."""
+        per = round(self.points_per_second / (self.channels * self.rotation_hz))
+        return LidarSpec(id=sid, **mount, channels=self.channels, range_m=self.range_m,
+                         upper_fov_deg=self.upper_fov_deg, lower_fov_deg=self.lower_fov_deg,
+                         points_per_channel=per)
+
+    def tick(self, points: np.ndarray, frame: int, dt: float, rng: np.random.Generator
+             ) -> np.ndarray:
+        """The points (N, 4) of a full turn that CARLA's LiDAR returns at tick `frame`
+        (module docstring): those of the azimuths swept during the tick, less the dropped
+        ones."""
+        sweep = min(360.0 * self.rotation_hz * dt, 360.0)
+        start = (frame * sweep) % 360.0
+        az = np.degrees(np.arctan2(points[:, 1], points[:, 0])) % 360.0
+        pts = points[(az - start) % 360.0 < sweep]
+        carla_intensity = np.exp(-self.attenuation_per_m * np.linalg.norm(pts[:, :3], axis=1))
+        beta = 1.0 - self.dropoff_zero_intensity
+        alpha = self.dropoff_zero_intensity / self.dropoff_intensity_limit
+        keep = rng.random(len(pts)) >= self.dropoff_general_rate
+        keep &= (carla_intensity > self.dropoff_intensity_limit) | (
+            rng.random(len(pts)) < alpha * carla_intensity + beta)
+        return pts[keep]
+
+
+LB_LIDAR = LeaderboardLidar()
 
 
 class SensorSpecError(ValueError):
@@ -106,22 +150,9 @@ def _size(sid: str, d: dict, key: str) -> int:
     return int(v)
 
 
-def _lidar(sid: str, d: dict, mount: dict[str, float]) -> LidarSpec:
-    kw: dict[str, Any] = {ours: _number(sid, d, key) for key, ours in LIDAR_KEYS.items()
-                          if key in d}
-    if "channels" in kw:
-        kw["channels"] = _size(sid, d, "channels")
-    if "points_per_second" in d:
-        pps = _number(sid, d, "points_per_second")
-        hz = _number(sid, d, "rotation_frequency") if "rotation_frequency" in d \
-            else LIDAR_ROTATION_HZ
-        per = round(pps / (kw.get("channels", LidarSpec.channels) * hz)) if hz > 0 else 0
-        if per < 1:
-            raise _bad(sid, "points_per_second", d["points_per_second"],
-                       f"gives no point per channel per turn at {hz} Hz")
-        kw["points_per_channel"] = per
+def _lidar(sid: str, mount: dict[str, float]) -> LidarSpec:
     try:
-        return LidarSpec(id=sid, **mount, **kw)
+        return LB_LIDAR.spec(sid, mount)
     except ValueError as e:
         raise SensorSpecError(f"sensor {sid!r}: {e}") from None
 
@@ -148,7 +179,7 @@ def _one(d: Any, i: int) -> tuple[str, str, Any]:
         return kind, sid, CameraSpec(sid, **mount, fov=fov, width=_size(sid, d, "width"),
                                      height=_size(sid, d, "height"))
     if kind == LIDAR:
-        return kind, sid, _lidar(sid, d, mount)
+        return kind, sid, _lidar(sid, mount)
     if kind in (GNSS, IMU):
         return kind, sid, Mount(sid, mount["x"], mount["y"], mount["z"])
     return kind, sid, sid
@@ -183,8 +214,8 @@ def read_sensors(world, sensors: AgentSensors, rng: np.random.Generator,
                  noise: np.random.Generator) -> dict[str, tuple[int, Any]]:
     """input_data for `run_step`: {id: (frame, data)} for every declared sensor of `world` (a
     `sim.world.World`) under its weather; only declared sensors are rendered. `rng` draws the
-    cameras' rain streaks, `noise` the GNSS / IMU noise (the world's own generator is left
-    alone)."""
+    cameras' rain streaks, `noise` the GNSS / IMU noise and the LiDAR drop-off (the world's own
+    generator is left alone)."""
     frame, e = int(world.steps), world.ego
     out: dict[str, tuple[int, Any]] = {}
     if sensors.cameras:
@@ -192,7 +223,8 @@ def read_sensors(world, sensors: AgentSensors, rng: np.random.Generator,
                             depth=False, semantic=False)
         out.update({cid: (frame, bgra(im.rgb)) for cid, im in images.items()})
     for spec in sensors.lidars:
-        out[spec.id] = (frame, scan_world(world, spec))
+        out[spec.id] = (frame, LB_LIDAR.tick(scan_world(world, spec), frame, world.dt,
+                                                noise))
     c, s = math.cos(e.heading), math.sin(e.heading)
     for m in sensors.gnss:
         out[m.id] = (frame, np.array(gnss_of(e.x + c * m.x - s * m.y, e.y + s * m.x + c * m.y,
@@ -206,6 +238,6 @@ def read_sensors(world, sensors: AgentSensors, rng: np.random.Generator,
     return out
 
 
-__all__ = ["CAMERA", "GNSS", "IMU", "LIDAR", "LIMITS", "QUALIFIER_LIMITS", "SPEEDOMETER",
-           "AgentSensors", "Mount",
+__all__ = ["CAMERA", "GNSS", "IMU", "LB_LIDAR", "LIDAR", "LIMITS", "QUALIFIER_LIMITS",
+           "SPEEDOMETER", "AgentSensors", "LeaderboardLidar", "Mount",
            "SensorSpecError", "parse_sensors", "read_sensors"]

@@ -17,9 +17,17 @@ from scenarios.agent_api import (
     gnss_of,
 )
 from scenarios.agent_driver import AgentDriver, AgentLoadError, load_agent_class
-from scenarios.agent_sensors import IMU_NOISE, SensorSpecError, parse_sensors, read_sensors
+from scenarios.agent_sensors import (
+    IMU_NOISE,
+    LB_LIDAR,
+    LeaderboardLidar,
+    SensorSpecError,
+    parse_sensors,
+    read_sensors,
+)
 from scenarios.criteria import COLLISION_VEHICLE, VEHICLE_BLOCKED, CriteriaConfig
 from scenarios.runner import run_route
+from sim.sensors.lidar import scan_world
 from sim.world import World
 from tests.scenarios.criteria_helpers import ParkedCarAhead, config, short_route
 
@@ -111,7 +119,7 @@ def test_input_data_has_the_leaderboard_formats():
     assert img.shape == (32, 64, 4) and img.dtype == np.uint8 and (img[..., 3] == 255).all()
     pts = data["lidar"][1]
     assert pts.dtype == np.float32 and pts.ndim == 2 and pts.shape[1] == 4
-    assert len(pts) <= 8 * 90
+    assert len(pts) <= 64 * 938 // 2 + 64
     # the parked car ~25 m ahead shows in the sensor frame (x forward, z up from the sensor
     # 1.8 m above the ground): hits above the ground between 20 and 25 m straight ahead
     car = (pts[:, 0] > 20) & (pts[:, 0] < 25) & (np.abs(pts[:, 1]) < 2) & (pts[:, 2] > -1.5)
@@ -205,13 +213,39 @@ def test_bad_sensor_lists_are_clear():
         parse_sensors(None)
 
 
-def test_lidar_declaration_maps_to_the_spec():
+def test_a_lidar_gets_the_leaderboards_settings_whatever_it_declares():
+    """As the leaderboard's agent wrapper: only the mount is the agent's."""
     s = parse_sensors([{**LIDAR, "range": 50.0, "upper_fov": 5.0, "lower_fov": -20.0}])
     (spec,) = s.lidars
-    assert (spec.id, spec.channels, spec.columns, spec.range_m) == ("lidar", 8, 90, 50.0)
-    assert (spec.upper_fov_deg, spec.lower_fov_deg, spec.z) == (5.0, -20.0, 1.8)
-    default = parse_sensors([{"type": "sensor.lidar.ray_cast", "id": "l", **MOUNT, "z": 2.0}])
-    assert default.lidars[0].channels == 32 and default.lidars[0].columns == 900
+    assert (spec.id, spec.channels, spec.columns, spec.range_m) == ("lidar", 64, 938, 85.0)
+    assert (spec.upper_fov_deg, spec.lower_fov_deg, spec.z) == (10.0, -30.0, 1.8)
+
+
+def test_a_lidar_tick_holds_half_a_turn_less_carlas_drop_off():
+    """At 20 Hz ticks and 10 Hz rotation two consecutive ticks sweep the two halves of the
+    turn; about 45 % of the rays and more of the faint ones are dropped, from the noise
+    generator only (the same generator state, the same points)."""
+    world = World(config())
+    route = short_route()
+    world.reset(0, route.points[0], float(route.heading[0]))
+    (spec,) = parse_sensors([LIDAR]).lidars
+    full = scan_world(world, spec)
+    az = np.degrees(np.arctan2(full[:, 1], full[:, 0])) % 360.0
+    halves = [LB_LIDAR.tick(full, k, 0.05, np.random.default_rng(3)) for k in (8, 9)]
+    for k, pts in enumerate(halves):
+        a = np.degrees(np.arctan2(pts[:, 1], pts[:, 0])) % 360.0
+        assert np.all((a >= 180.0 * k) & (a < 180.0 * (k + 1)))
+        swept = ((az >= 180.0 * k) & (az < 180.0 * (k + 1))).sum()
+        assert 0.35 * swept < len(pts) < 0.56 * swept
+    again = LB_LIDAR.tick(full, 8, 0.05, np.random.default_rng(3))
+    assert np.array_equal(again, halves[0])
+    # the intensity drop alone (no general drop): CARLA's intensity exp(-0.004 d) is above
+    # its 0.8 limit up to 55.8 m, beyond it a point stays with 0.6 + 0.5 * intensity
+    only = LeaderboardLidar(dropoff_general_rate=0.0)
+    for d, kept in ((10.0, 1.0), (80.0, 0.6 + 0.5 * math.exp(-0.32))):
+        pts = np.tile(np.array([[d, 0.0, -1.8, 0.5]], np.float32), (20000, 1))
+        share = len(only.tick(pts, 0, 1.0, np.random.default_rng(5))) / len(pts)
+        assert share == pytest.approx(kept, abs=0.01)
 
 
 def test_control_conversion_clips_and_hand_brake_brakes():
