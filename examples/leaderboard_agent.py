@@ -6,7 +6,9 @@ differ from a CARLA one:
     import carla (carla.VehicleControl)
         -> from scenarios.agent_api import VehicleControl
 
-It follows the GPS global plan with GNSS + IMU compass localisation and two PID controllers
+It follows the GPS global plan, every point of it (it overrides `set_global_plan`, which
+would keep only the leaderboard's sparse points: this agent sees no lane to follow between
+them), with GNSS + IMU compass localisation and two PID controllers
 (Transfuser's gains: turn on the angle to an aim point on the route, speed towards a target
 speed that is lower in bends), reads the front camera (a learned model would consume it here;
 this one only slows down when the picture is dark) and the speedometer. It sees no other road
@@ -71,6 +73,10 @@ class RoutePIDAgent(autonomous_agent.AutonomousAgent):
              "pitch": 0.0, "yaw": 0.0, "sensor_tick": 0.05, "id": "imu"},
             {"type": "sensor.speedometer", "reading_frequency": 20, "id": "speed"},
         ]
+
+    def set_global_plan(self, global_plan_gps, global_plan_world_coord):
+        self._global_plan = global_plan_gps  # the dense plan, not the base class's sample
+        self._global_plan_world_coord = global_plan_world_coord
 
     @staticmethod
     def _local(gps):

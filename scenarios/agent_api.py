@@ -12,8 +12,11 @@ timestamp)` -> `VehicleControl` and `destroy()`; the evaluator calls `set_global
 before the first step. `scenarios.agent_driver.AgentDriver` runs such an agent as a route-runner
 driver.
 
-Global plan: the dense route (1 m, one point per metre; the leaderboard downsamples its plan,
-we hand over every point) as `global_plan_world_coord` = [(Transform, RoadOption), ...]
+Global plan: the evaluator hands the dense route (one point per metre) to
+`set_global_plan`, whose base version keeps, as the leaderboard's, only the points
+`downsample_route` picks (at most 200 m apart, and wherever the road option changes); an agent
+that wants every point overrides it, as leaderboard agents do. Both plans:
+`global_plan_world_coord` = [(Transform, RoadOption), ...]
 (`world_plan`: carla.Transform-like entries, `.location.x / .y / .z` in world m and
 `.rotation.yaw` in degrees) and `global_plan_gps` = [({"lat", "lon", "z"}, RoadOption), ...]
 from `gnss_of` (CARLA's conversion, reference latitude / longitude 0). As the leaderboard's
@@ -123,6 +126,30 @@ def gnss_of(x: float, y: float, z: float = 0.0) -> tuple[float, float, float]:
     return lat, lon, float(z)
 
 
+PLAN_SAMPLE_M = 200.0  # the leaderboard's AutonomousAgent.set_global_plan sample distance
+
+
+def downsample_route(plan: Plan, sample_m: float = PLAN_SAMPLE_M) -> list[int]:
+    """Indices of the plan points the leaderboard keeps (its route_manipulation.py): the
+    first and the last, every lane-change point, the first point of every change of road
+    option (but right after a lane change), and a point once more than `sample_m` m were
+    travelled since the last one kept (measured over the points in between)."""
+    lane_change = (RoadOption.CHANGELANELEFT, RoadOption.CHANGELANERIGHT)
+    keep: list[int] = []
+    travelled = 0.0
+    previous: RoadOption | None = None
+    for i, (transform, option) in enumerate(plan):
+        if (previous is None or option in lane_change
+                or (option != previous and previous not in lane_change)
+                or travelled > sample_m or i == len(plan) - 1):
+            keep.append(i)
+            travelled = 0.0
+        else:
+            travelled += transform.location.distance(plan[i - 1][0].location)
+        previous = option
+    return keep
+
+
 def gps_plan(plan: Plan) -> GpsPlan:
     """The world plan as the leaderboard's GPS plan: [({"lat", "lon", "z"}, RoadOption)]."""
     out: GpsPlan = []
@@ -165,9 +192,11 @@ class AutonomousAgent:
         """Release what `setup` took; called once at the end of each route."""
 
     def set_global_plan(self, global_plan_gps: GpsPlan, global_plan_world_coord: Plan) -> None:
-        """The route: GPS and world-coordinate (position, RoadOption) pairs (module doc)."""
-        self._global_plan = global_plan_gps
-        self._global_plan_world_coord = global_plan_world_coord
+        """The route: GPS and world-coordinate (position, RoadOption) pairs (module doc),
+        kept at the points `downsample_route` picks, as the leaderboard keeps them."""
+        ids = downsample_route(global_plan_world_coord)
+        self._global_plan = [global_plan_gps[i] for i in ids]
+        self._global_plan_world_coord = [global_plan_world_coord[i] for i in ids]
 
 
 def compass_of(heading_rad: float) -> float:
@@ -184,5 +213,6 @@ def bgra(rgb: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["AutonomousAgent", "Location", "Rotation", "Track", "Transform", "VehicleControl",
-           "bgra", "compass_of", "gnss_of", "gps_plan", "world_plan"]
+__all__ = ["PLAN_SAMPLE_M", "AutonomousAgent", "Location", "Rotation", "Track", "Transform",
+           "VehicleControl", "bgra", "compass_of", "downsample_route", "gnss_of", "gps_plan",
+           "world_plan"]

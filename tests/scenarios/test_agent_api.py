@@ -14,7 +14,10 @@ from scenarios.agent_api import (
     Track,
     VehicleControl,
     compass_of,
+    downsample_route,
     gnss_of,
+    gps_plan,
+    world_plan,
 )
 from scenarios.agent_driver import AgentDriver, AgentLoadError, load_agent_class
 from scenarios.agent_sensors import (
@@ -28,6 +31,7 @@ from scenarios.agent_sensors import (
 from scenarios.criteria import COLLISION_VEHICLE, VEHICLE_BLOCKED, CriteriaConfig
 from scenarios.runner import run_route
 from sim.sensors.lidar import scan_world
+from sim.types import RoadOption
 from sim.world import World
 from tests.scenarios.criteria_helpers import ParkedCarAhead, config, short_route
 
@@ -51,7 +55,11 @@ class StandStill(AutonomousAgent):
 
 class Rammer(AutonomousAgent):
     """Follows the world plan at 8 m/s (GNSS / compass / speedometer), blind to everything on
-    the road."""
+    the road; it keeps every point of the plan (the base class keeps the leaderboard's
+    sparse sample)."""
+
+    def set_global_plan(self, global_plan_gps, global_plan_world_coord):
+        self._global_plan, self._global_plan_world_coord = global_plan_gps, global_plan_world_coord
 
     def setup(self, path_to_conf_file):
         self.i = 0
@@ -317,6 +325,27 @@ def test_the_leaderboard_s_call_order_plan_entries_and_default_control():
     assert yaw == pytest.approx(math.degrees(route.heading[0])) and option == route.option_at(0)
     assert res.results["km_driven"] == 0.0  # the base run_step: zero control, no throttle
     assert AutonomousAgent().run_step({}, 0.05) == VehicleControl()
+
+
+def _plan(options: list[RoadOption]) -> list:
+    """A straight plan along x, one point per metre, with these options."""
+    return world_plan(np.c_[np.arange(len(options), dtype=float), np.zeros(len(options))],
+                      np.zeros(len(options)), np.array([int(o) for o in options]))
+
+
+def test_the_plan_is_downsampled_as_the_leaderboard_does():
+    """downsample_route: the first and last points, each option change (not the one right
+    after a lane change), lane changes, and a point once over 200 m were travelled."""
+    f, left, lcl = RoadOption.LANEFOLLOW, RoadOption.LEFT, RoadOption.CHANGELANELEFT
+    options = [f] * 450 + [left] * 20 + [f] * 100 + [lcl] * 2 + [f] * 50
+    plan = _plan(options)
+    assert downsample_route(plan) == [0, 202, 404, 450, 470, 570, 571, 621]
+    agent = AutonomousAgent()
+    agent.set_global_plan(gps_plan(plan), plan)
+    assert [t.location.x for t, _ in agent._global_plan_world_coord] == [
+        0.0, 202.0, 404.0, 450.0, 470.0, 570.0, 571.0, 621.0]
+    assert len(agent._global_plan) == 8 and agent._global_plan[3][1] == left
+    assert downsample_route(_plan([f])) == [0]
 
 
 def test_a_run_step_without_a_control_is_a_clear_error():
