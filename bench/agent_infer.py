@@ -2,13 +2,13 @@
 step (network forward, the CoT record built from the predictions and the expert's `decide`).
 
 `cpu-small` at its resolution (128x224) and `paper` at 384x704 (null when torchvision, the
-extra `video`, is not installed). `cpu-effnet` and `cpu-effnet-ms` (the default recipe's:
-a frozen trunk, single-scale and multiscale) as the closed-loop driver runs them: the trunk on the new frame's views only (the clip's older frames
-were computed at their own inference), then the rest on the clip's trunk features.
-Random weights and images: speed does not depend on them.
+extra `video`, is not installed). `cpu-effnet` (the default agent's: a frozen trunk) and
+`cpu-effnet-ms` (its multiscale variant) as the closed-loop driver runs them: the trunk on
+the new frame's views only (the clip's older frames were computed at their own inference),
+then the rest on the clip's trunk features. Random weights and images: speed does not
+depend on them.
 Prints one JSON object as its last line: cpu_small_fps, cpu_effnet_fps, cpu_effnet_ms_fps,
-paper_fps (median
-over the timed steps), parameter counts, device.
+paper_fps (median over the timed steps), parameter counts, device.
 """
 
 from __future__ import annotations
