@@ -31,14 +31,14 @@ Gaussian noise (`GNSS_NOISE_DEG`, `IMU_NOISE`), drawn from the `noise` generator
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from scenarios.agent_api import bgra, compass_of, gnss_of
 from sim.sensors.camera import CameraSpec
-from sim.sensors.lidar import LidarSpec, scan_world
+from sim.sensors.lidar import ATTENUATION_PER_M, LidarSpec, scan_world
 from sim.sensors.raster import render_rig
 from sim.sensors.scene import Scene
 
@@ -59,29 +59,28 @@ GNSS_NOISE_DEG = 0.000005  # lat / lon stddev (the leaderboard's; altitude: the 
 IMU_NOISE = np.array([0.001, 0.001, 0.015, 0.001, 0.001, 0.001])  # accel x y z, gyro x y z
 
 
+LB_POINTS_PER_SECOND, LB_ROTATION_HZ, LB_CHANNELS = 600_000, 10.0, 64
+LB_SCANNER = LidarSpec(
+    channels=LB_CHANNELS, range_m=85.0, upper_fov_deg=10.0, lower_fov_deg=-30.0,
+    points_per_channel=round(LB_POINTS_PER_SECOND / (LB_CHANNELS * LB_ROTATION_HZ)))
+
+
 @dataclass(frozen=True)
 class LeaderboardLidar:
-    """The ray_cast attributes the leaderboard sets on every agent LiDAR
-    (leaderboard/autoagents/agent_wrapper.py), in our units."""
+    """The ray_cast LiDAR the leaderboard makes of every agent LiDAR
+    (leaderboard/autoagents/agent_wrapper.py sets all its attributes but the mount):
+    `scanner` its rays (64 channels, 85 m, +10 / -30 degrees, 600,000 points/s at
+    `rotation_hz`: 938 per channel per turn), and CARLA's drop-off of their returns."""
 
-    channels: int = 64
-    range_m: float = 85.0
-    upper_fov_deg: float = 10.0
-    lower_fov_deg: float = -30.0
-    points_per_second: int = 600_000
-    rotation_hz: float = 10.0
-    attenuation_per_m: float = 0.004
+    scanner: LidarSpec = LB_SCANNER
+    rotation_hz: float = LB_ROTATION_HZ
     dropoff_general_rate: float = 0.45
     dropoff_intensity_limit: float = 0.8
     dropoff_zero_intensity: float = 0.4
 
     def spec(self, sid: str, mount: dict[str, float]) -> LidarSpec:
-        """The LidarSpec of a sensor at `mount`: a full turn of points_per_second /
-        rotation_hz points over the channels."""
-        per = round(self.points_per_second / (self.channels * self.rotation_hz))
-        return LidarSpec(id=sid, **mount, channels=self.channels, range_m=self.range_m,
-                         upper_fov_deg=self.upper_fov_deg, lower_fov_deg=self.lower_fov_deg,
-                         points_per_channel=per)
+        """The scanner of sensor `sid` at `mount` (x, y, z, roll, pitch, yaw)."""
+        return replace(self.scanner, id=sid, **mount)
 
     def tick(self, points: np.ndarray, frame: int, dt: float, rng: np.random.Generator
              ) -> np.ndarray:
@@ -92,7 +91,7 @@ class LeaderboardLidar:
         start = (frame * sweep) % 360.0
         az = np.degrees(np.arctan2(points[:, 1], points[:, 0])) % 360.0
         pts = points[(az - start) % 360.0 < sweep]
-        carla_intensity = np.exp(-self.attenuation_per_m * np.linalg.norm(pts[:, :3], axis=1))
+        carla_intensity = np.exp(-ATTENUATION_PER_M * np.linalg.norm(pts[:, :3], axis=1))
         beta = 1.0 - self.dropoff_zero_intensity
         alpha = self.dropoff_zero_intensity / self.dropoff_intensity_limit
         keep = rng.random(len(pts)) >= self.dropoff_general_rate
