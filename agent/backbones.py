@@ -190,6 +190,7 @@ class FrozenTrunk(nn.Module):
 
 
 FINE_BLOCK = 10  # EfficientNet-Lite0's last stride-16 block (112 channels)
+TRUNK_CHANNELS = block_specs()[-1][1]  # its last block's 320 channels (stride 32)
 
 
 class PretrainedVideoNet(nn.Module):
@@ -211,7 +212,7 @@ class PretrainedVideoNet(nn.Module):
         net._conv_head = net._bn1 = net._fc = None  # not used: not in the state dict
         net._blocks = net._blocks[:k]
         self.trunk = FrozenTrunk(net, k, FINE_BLOCK if cfg.multiscale else None)
-        channels = 320 + (4 * block_specs()[FINE_BLOCK][1] if cfg.multiscale else 0)
+        channels = TRUNK_CHANNELS + (4 * block_specs()[FINE_BLOCK][1] if cfg.multiscale else 0)
         self.out_channels = cfg.backbone_widths[0] if cfg.backbone_widths else 256
         self.fuse = _conv(cfg.n_frames * channels, self.out_channels, k=1)
 
@@ -225,13 +226,14 @@ class PretrainedVideoNet(nn.Module):
         keep their weights, its stride-16 channels (first in the frame's block: FrozenTrunk)
         start at zero, so the widened network computes what the single-scale one does."""
         out, wide = self.fuse[0].weight.shape[:2]
-        t = coarse_weight.shape[1] // 320
-        if self.trunk.fine is None or coarse_weight.shape[1] != t * 320 or wide % t:
+        c = TRUNK_CHANNELS
+        t = coarse_weight.shape[1] // c
+        if self.trunk.fine is None or coarse_weight.shape[1] != t * c or wide % t:
             raise ValueError(f"widened_fuse: weights {tuple(coarse_weight.shape)} are no "
                              f"single-scale fusion for this {tuple(self.fuse[0].weight.shape)}")
-        fine = wide // t - 320
-        w = coarse_weight.new_zeros(out, t, fine + 320, *coarse_weight.shape[2:])
-        w[:, :, fine:] = coarse_weight.view(out, t, 320, *coarse_weight.shape[2:])
+        fine = wide // t - c
+        w = coarse_weight.new_zeros(out, t, fine + c, *coarse_weight.shape[2:])
+        w[:, :, fine:] = coarse_weight.view(out, t, c, *coarse_weight.shape[2:])
         return w.flatten(1, 2)
 
     def from_features(self, features: torch.Tensor) -> torch.Tensor:

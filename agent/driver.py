@@ -217,12 +217,12 @@ class CoTDriver:
         red = cot.light_state in (LightState.RED, LightState.YELLOW)  # both light heads agree
         trusted = (cot.light_hazard and red) or cot.stop_sign_hazard
         blocked = cot.ahead_exists and cot.ahead_distance_m < c.creep_clear_m
-        waiting = self.creep_ticks > 0 or self.rest_ticks * self.dt >= c.creep_after_s
-        if waiting and not (trusted or blocked) and c.creep_lidar:
+        due = self.rest_ticks * self.dt >= c.creep_after_s
+        if (due or self.creep_ticks > 0) and not (trusted or blocked) and c.creep_lidar:
             blocked = box_occupied()
         if trusted or blocked:
             self.creep_ticks = 0
-        elif self.rest_ticks * self.dt >= c.creep_after_s:
+        elif due:
             self.creep_ticks = round(c.creep_s / self.dt)
         if self.creep_ticks > 0 and target_kmh < c.creep_kmh:
             self.creep_ticks -= 1
