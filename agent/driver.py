@@ -32,6 +32,7 @@ from agent.calibration import load_thresholds
 from agent.checkpoint import load_model, run_and_weights
 from agent.data import DATASET_INFO
 from agent.decision import final_decisions, predicted_cots, prior_thresholds
+from agent.light import crop, load_light, with_light_view
 from dataset.reader import decode_jpeg, reduced_flag
 from dataset.record import encode_jpeg
 from dataset.schema import VIEWS
@@ -78,6 +79,10 @@ class DriverConfig:
     `creep_clear_m` ahead of it, within `creep_box_margin_m` of the ego's width on each side
     and at least `creep_box_min_z_m` above the ground: parked cars, props and actors that are
     no "ahead vehicle" of the CoT, which the net would otherwise push into.
+
+    The light view (`light_net`): where the run has one (agent.light), the CoT's light state
+    and light hazard are its predictions (from the front camera at the dataset's resolution),
+    not the main network's.
     """
 
     every_ticks: int = 5
@@ -96,6 +101,7 @@ class DriverConfig:
     creep_lidar: bool = True
     creep_box_margin_m: float = 0.3
     creep_box_min_z_m: float = 0.3
+    light_net: bool = True
 
     def __post_init__(self) -> None:
         if self.every_ticks < 1 or FRAME_GAP_TICKS % self.every_ticks:
@@ -271,6 +277,10 @@ class CheckpointDriver(CoTDriver):
         self.thresholds = (prior_thresholds(self.mcfg.focal_alpha) if self.config.prior_correction
                            else load_thresholds(self.run) if self.config.calibration else None)
         self.frozen = hasattr(self.model.backbone, "frame_features")
+        self.light = load_light(self.run) if self.config.light_net else None
+        if self.light is not None and self.light[0].cfg.view not in {c.id for c in cams}:
+            raise ValueError(f"{self.run}: the light view's camera {self.light[0].cfg.view} "
+                             f"is none of the model's views {[c.id for c in cams]}")
         torch.set_num_threads(self.config.threads)
 
     @classmethod
@@ -292,17 +302,24 @@ class CheckpointDriver(CoTDriver):
         self.rng = np.random.default_rng(self.config.seed)
         self.frames: dict[int, torch.Tensor] = {}  # tick -> (V, 3, H, W) uint8 or features
 
-    def _observe(self, world) -> np.ndarray:
+    def _observe(self, world) -> tuple[np.ndarray, np.ndarray | None]:
+        """(the views (V, 3, H, W) uint8 at the model's resolution, the light view's crop
+        (3, h, W) at the dataset's resolution or None without a light view)."""
         obs = self.suite.observe(world, self.rng)
         h, w = self.mcfg.image_hw
         out = np.empty((len(self.suite.cameras), 3, h, w), np.uint8)
+        light = None
         for v, cam in enumerate(self.suite.cameras):
-            decode_jpeg(encode_jpeg(obs[cam.id], self.quality), self.flag, self.size, out[v])
-        return out
+            jpeg = encode_jpeg(obs[cam.id], self.quality)
+            decode_jpeg(jpeg, self.flag, self.size, out[v])
+            if self.light is not None and cam.id == self.light[0].cfg.view:
+                light = np.ascontiguousarray(crop(decode_jpeg(jpeg), self.light[0].cfg))
+        return out, light
 
     def _infer(self, world, kmh: float, nav: Navigation) -> None:
         e, limit_kmh = world.ego, nav.speed_limit_kmh
-        frame = torch.from_numpy(self._observe(world))
+        views, light = self._observe(world)
+        frame = torch.from_numpy(views)
         with torch.inference_mode():  # a frozen trunk runs once per frame, not per clip
             self.frames[self.tick] = self.model.frame_features(frame) if self.frozen else frame
         first = min(self.frames)
@@ -323,7 +340,13 @@ class CheckpointDriver(CoTDriver):
             self.target_kmh = direct_target_kmh(FinalDecision(int(final[0])), limit_kmh, kmh,
                                                 self.expert_cfg)
         else:
-            cot = self._stop_sign_state(predicted_cots(out, inputs, self.thresholds)[0], e)
+            thresholds = self.thresholds
+            if light is not None:
+                net, threshold = self.light
+                with torch.inference_mode():
+                    logits = net(torch.from_numpy(light)[None])
+                out, thresholds = with_light_view(out, thresholds, logits, threshold)
+            cot = self._stop_sign_state(predicted_cots(out, inputs, thresholds)[0], e)
             self.last_cot = cot
             self.target_kmh = cot.target_speed_kmh
         self._plan(e, out["waypoints"][0].double().numpy())

@@ -18,23 +18,34 @@ from agent.checkpoint import load_model, run_and_weights
 from agent.data import clip_loader
 from agent.decision import DECISION_INPUTS, final_decisions, predicted_classes, prior_thresholds
 from agent.features import FeatureClips, model_split
+from agent.light import light_split, load_light, predict, with_light_view
 from agent.metrics import DECISION_NAMES, PATH_NAMES, open_loop_table
 from agent.model import model_inputs
 
 
 def collect(model: nn.Module, loader: DataLoader, device: torch.device,
-            thresholds: Mapping[str, float] | None = None) -> dict[str, np.ndarray]:
+            thresholds: Mapping[str, float] | None = None,
+            light: tuple[dict[str, np.ndarray], float] | None = None) -> dict[str, np.ndarray]:
     """Predictions and labels over a loader: final_pred / final_gt (N,), pred_wp / gt_wp
     (N, L, 2), path_class (N,), and "pred:<aspect>" / "gt:<aspect>" (N,) for every CoT class
     head of the model. Classes as the driver predicts them (`agent.decision.
     predicted_classes`): the argmax, or the binary heads' `thresholds` (a calibration or the
-    focal-alpha prior correction)."""
+    focal-alpha prior correction). `light`: the light view's logits of the loader's rows, in
+    its order, and its hazard threshold, which replace the model's light heads
+    (agent.light.with_light_view)."""
     parts: dict[str, list[np.ndarray]] = {}
     model.eval()
+    seen = 0
     with torch.inference_mode():
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             out = model(*model_inputs(batch))
+            if light is not None:
+                n = len(batch["final_decision"])
+                logits = {k: torch.from_numpy(v[seen:seen + n]).to(device)
+                          for k, v in light[0].items()}
+                out, thresholds = with_light_view(out, thresholds, logits, light[1])
+                seen += n
             final, _ = final_decisions(out, {k: batch[k] for k in DECISION_INPUTS}, thresholds)
             classes = predicted_classes(out, thresholds)
             rows = {"final_pred": final, "final_gt": batch["final_decision"],
@@ -51,9 +62,10 @@ def collect(model: nn.Module, loader: DataLoader, device: torch.device,
 
 
 def evaluate(model: nn.Module, loader: DataLoader, device: torch.device,
-             thresholds: Mapping[str, float] | None = None) -> dict:
-    """`agent.metrics.open_loop_table` of the model's predictions over the loader."""
-    c = collect(model, loader, device, thresholds)
+             thresholds: Mapping[str, float] | None = None,
+             light: tuple[dict[str, np.ndarray], float] | None = None) -> dict:
+    """`agent.metrics.open_loop_table` of the model's predictions over the loader (`collect`)."""
+    c = collect(model, loader, device, thresholds, light)
     aspects = [k.split(":", 1)[1] for k in c if k.startswith("pred:")]
     return open_loop_table(c["final_pred"], c["final_gt"], c["pred_wp"], c["gt_wp"],
                            c["path_class"], {a: c[f"pred:{a}"] for a in aspects},
@@ -124,6 +136,8 @@ def main(argv: list[str] | None = None) -> None:
                     help="undo the focal alpha weighting of the binary heads before argmax")
     ap.add_argument("--no-calibration", action="store_true",
                     help="argmax, not the run's calibration.json thresholds")
+    ap.add_argument("--no-light-view", action="store_true",
+                    help="the main network's light heads even where the run has a light view")
     args = ap.parse_args(argv)
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     tables: dict[str, dict] = {}
@@ -136,8 +150,17 @@ def main(argv: list[str] | None = None) -> None:
         name = f"{run.name}{' (direct)' if model.cfg.direct_decision else ''}"
         thresholds = (prior_thresholds(model.cfg.focal_alpha) if args.prior_correction
                       else None if args.no_calibration else load_thresholds(run))
-        tables[name] = evaluate(model, batches, device, thresholds) | {
-            "ckpt": str(ckpt), "thresholds": thresholds}
+        view = None if args.no_light_view else load_light(run)
+        light = None
+        if view is not None:
+            crops, _, where = light_split([args.data], args.split, view[0].cfg)
+            if len(where) != len(data):
+                raise ValueError(f"{args.data}: {len(where)} light-view rows for {len(data)} "
+                                 f"clips of split {args.split!r}")
+            light = predict(view[0].to("cpu"), crops, where), view[1]
+            name += " + light view"
+        tables[name] = evaluate(model, batches, device, thresholds, light) | {
+            "ckpt": str(ckpt), "thresholds": thresholds, "light_view": light is not None}
         print(json.dumps(tables[name] | {"split": args.split}))
     md = markdown(tables, args.split)
     print(md)

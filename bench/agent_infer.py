@@ -5,10 +5,12 @@ step (network forward, the CoT record built from the predictions and the expert'
 extra `video`, is not installed). `cpu-effnet` (the default agent's: a frozen trunk) and
 `cpu-effnet-ms` (its multiscale variant) as the closed-loop driver runs them: the trunk on
 the new frame's views only (the clip's older frames were computed at their own inference),
-then the rest on the clip's trunk features. Random weights and images: speed does not
-depend on them.
-Prints one JSON object as its last line: cpu_small_fps, cpu_effnet_fps, cpu_effnet_ms_fps,
-paper_fps (median over the timed steps), parameter counts, device.
+then the rest on the clip's trunk features; `cpu_effnet_light` adds the light view
+(agent.light: a small CNN on the front camera's upper 448x128 px) as the shipped default
+agent runs it. Random weights and images: speed does not depend on them.
+Prints one JSON object as its last line: cpu_small_fps, cpu_effnet_fps,
+cpu_effnet_light_fps, cpu_effnet_ms_fps, paper_fps (median over the timed steps),
+parameter counts, device.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import torch
 
 from agent.config import get_config
 from agent.decision import final_decisions
+from agent.light import LightConfig, LightNet, with_light_view
 from agent.model import DriveCoTAgent, count_parameters
 
 
@@ -51,10 +54,13 @@ def fps(name: str, steps: int) -> tuple[float, int]:
     return 1.0 / float(np.median(times)), count_parameters(model)
 
 
-def fps_frozen(name: str, steps: int) -> tuple[float, int]:
-    """fps() of a frozen-trunk config as agent.driver runs it (module docstring)."""
+def fps_frozen(name: str, steps: int, light: bool = False) -> tuple[float, int]:
+    """fps() of a frozen-trunk config as agent.driver runs it (module docstring), with the
+    light view when `light` (its parameters counted)."""
     cfg = get_config(name, pretrained=False)
     model = DriveCoTAgent(cfg).eval()
+    view = LightNet().eval() if light else None
+    crop = torch.randint(0, 256, (1, 3, LightConfig().top_rows, 448), dtype=torch.uint8)
     frame = torch.randint(0, 256, (cfg.n_views, 3, *cfg.image_hw), dtype=torch.uint8)
     inputs = {"ego_speed_kmh": torch.tensor([40.0]), "command": torch.tensor([4]),
               "target_point": torch.tensor([[30.0, 0.0]]), "speed_limit_kmh": torch.tensor([50.0])}
@@ -66,10 +72,15 @@ def fps_frozen(name: str, steps: int) -> tuple[float, int]:
             new = model.frame_features(frame)
             clip = torch.stack([old] * (cfg.n_frames - 1) + [new], dim=1)[None]
             out = model(clip, inputs["ego_speed_kmh"], inputs["command"], inputs["target_point"])
-            final_decisions(out, inputs)
+            thresholds = None
+            if view is not None:
+                out, thresholds = with_light_view(out, None, view(crop),
+                                                  0.0)
+            final_decisions(out, inputs, thresholds)
             if i >= 2:
                 times.append(time.perf_counter() - t0)
-    return 1.0 / float(np.median(times)), count_parameters(model)
+    extra = count_parameters(view) if view is not None else 0
+    return 1.0 / float(np.median(times)), count_parameters(model) + extra
 
 
 def cpu_name() -> str:
@@ -90,11 +101,13 @@ def main() -> None:
     torch.manual_seed(0)
     small_fps, small_params = fps("cpu-small", args.steps)
     effnet_fps, effnet_params = fps_frozen("cpu-effnet", args.steps)
+    light_fps, light_params = fps_frozen("cpu-effnet", args.steps, light=True)
     ms_fps, ms_params = fps_frozen("cpu-effnet-ms", args.steps)
     paper_fps, paper_params = (fps("paper", args.paper_steps)
                                if importlib.util.find_spec("torchvision") else (None, None))
     print(json.dumps({
         "cpu_small_fps": round(small_fps, 1), "cpu_effnet_fps": round(effnet_fps, 1),
+        "cpu_effnet_light_fps": round(light_fps, 1), "cpu_effnet_light_params": light_params,
         "cpu_effnet_ms_fps": round(ms_fps, 1), "cpu_effnet_ms_params": ms_params,
         "paper_fps": None if paper_fps is None else round(paper_fps, 3),
         "cpu_small_params": small_params, "cpu_effnet_params": effnet_params,

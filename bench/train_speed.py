@@ -2,10 +2,11 @@
 EfficientNet-Lite0 trunk, its features cached per dataset frame, so a step trains the fusion,
 the transformer and the heads) against the baseline it replaced (`cpu-small`: the light
 backbone trained on decoded images), in the same run, on synthetic batches (speed does not
-depend on the values); plus the one-off cost of the cache (trunk frames/s).
+depend on the values); plus the one-off cost of the cache (trunk frames/s) and the light
+view's training (agent.light: its jitter, forward and backward on 448x128 crops).
 
 Prints one JSON object as its last line: train samples/s of each, their ratio, the trunk's
-frames/s (all views of a frame), batch sizes, threads.
+frames/s (all views of a frame), the light view's train samples/s, batch sizes, threads.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import torch
 
 from agent.config import get_config
 from agent.heads import class_heads, regression_heads
+from agent.light import LightConfig, LightNet, jitter, light_loss
 from agent.losses import agent_loss
 from agent.model import DriveCoTAgent, model_inputs
 
@@ -79,6 +81,27 @@ def trunk_frames_per_s(name: str, frames: int, reps: int) -> float:
     return frames / float(np.median(times))
 
 
+def light_samples_per_s(b: int, steps: int) -> float:
+    """Training samples/s of the light view (agent.light.train_light's step)."""
+    torch.manual_seed(0)
+    net = LightNet().train()
+    opt = torch.optim.AdamW(net.parameters(), lr=2e-3)
+    gen = torch.Generator().manual_seed(0)
+    x = torch.randint(0, 256, (b, 3, LightConfig().top_rows, 448), dtype=torch.uint8,
+                      generator=gen)
+    labels = {"light_state": np.zeros(b, np.int64), "light_hazard": np.zeros(b, np.int64)}
+    times = []
+    for i in range(steps + 2):  # two warm-up steps
+        t0 = time.perf_counter()
+        loss = light_loss(net(jitter(x, gen)), labels)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if i >= 2:
+            times.append(time.perf_counter() - t0)
+    return b / float(np.median(times))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=20)
@@ -94,6 +117,7 @@ def main() -> None:
         "cpu_small_train_samples_per_s": round(baseline, 1),
         "ratio": round(default / baseline, 2),
         "cpu_effnet_trunk_frames_per_s": round(trunk_frames_per_s("cpu-effnet", 8, 5), 1),
+        "light_view_train_samples_per_s": round(light_samples_per_s(64, max(a.steps // 4, 3)), 1),
         "batch": a.batch, "baseline_batch": a.baseline_batch, "threads": a.threads}))
 
 

@@ -52,6 +52,13 @@ drivecot-train --data "$OUT/data/standing" "$OUT/data/moving" "$OUT/dagger/round
     --config "$OUT/dagger/round2/run/config.json" --init "$OUT/dagger/round2/run/best.pt" \
     --out "$OUT/runs/parking" --epochs 3 --batch-size 32 --lr 1e-4 --workers 0
 
+# 5b. The light view (agent/light.py): a small CNN on the front camera's upper rows at the
+#     dataset's resolution, for the light state and hazard the main heads cannot read
+#     (6 epochs: 28 min here at 24-35 samples/s, beside closed-loop evaluations).
+drivecot-train-light --data "$OUT/data/standing" "$OUT/data/moving" "$OUT/dagger/round1/data" \
+    "$OUT/dagger/round2/data" "$OUT/data/parking" "$OUT/data/parking_on_policy" \
+    --out "$OUT/runs/parking" --epochs 6
+
 # 6. Closed loop on the built-in eval set over 3 world seeds.
 drivecot-eval --agent "ckpt:$OUT/runs/parking/best.pt" --routes eval --repetitions 3 \
     --workers 2 --out "$OUT/eval_x3"
