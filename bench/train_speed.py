@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -47,6 +48,22 @@ def batch(cfg, b: int, features: bool, rng: torch.Generator) -> dict[str, torch.
     return out
 
 
+def _rate(loss: Callable[[int], torch.Tensor], opt: torch.optim.Optimizer, b: int,
+          steps: int) -> float:
+    """Samples/s (batch `b` over the median step) of optimiser steps on `loss(i)`, after two
+    warm-up steps."""
+    times = []
+    for i in range(steps + 2):
+        t0 = time.perf_counter()
+        value = loss(i)
+        opt.zero_grad(set_to_none=True)
+        value.backward()
+        opt.step()
+        if i >= 2:
+            times.append(time.perf_counter() - t0)
+    return b / float(np.median(times))
+
+
 def samples_per_s(name: str, b: int, steps: int, features: bool) -> float:
     cfg = get_config(name, pretrained=False) if features else get_config(name)
     torch.manual_seed(0)
@@ -54,17 +71,8 @@ def samples_per_s(name: str, b: int, steps: int, features: bool) -> float:
     opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-4)
     rng = torch.Generator().manual_seed(0)
     batches = [batch(cfg, b, features, rng) for _ in range(2)]
-    times = []
-    for i in range(steps + 2):  # two warm-up steps
-        x = batches[i % 2]
-        t0 = time.perf_counter()
-        loss = agent_loss(model(*model_inputs(x)), x, cfg)["total"]
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        if i >= 2:
-            times.append(time.perf_counter() - t0)
-    return b / float(np.median(times))
+    return _rate(lambda i: agent_loss(model(*model_inputs(batches[i % 2])), batches[i % 2],
+                                      cfg)["total"], opt, b, steps)
 
 
 def trunk_frames_per_s(name: str, frames: int, reps: int) -> float:
@@ -90,16 +98,7 @@ def light_samples_per_s(b: int, steps: int) -> float:
     x = torch.randint(0, 256, (b, 3, LightConfig().top_rows, 448), dtype=torch.uint8,
                       generator=gen)
     labels = {"light_state": np.zeros(b, np.int64), "light_hazard": np.zeros(b, np.int64)}
-    times = []
-    for i in range(steps + 2):  # two warm-up steps
-        t0 = time.perf_counter()
-        loss = light_loss(net(jitter(x, gen)), labels)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        if i >= 2:
-            times.append(time.perf_counter() - t0)
-    return b / float(np.median(times))
+    return _rate(lambda i: light_loss(net(jitter(x, gen)), labels), opt, b, steps)
 
 
 def main() -> None:
