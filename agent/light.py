@@ -173,6 +173,16 @@ def jitter(x: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
     return y
 
 
+def hazard_margin(logits: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    """(B,) the light hazard's logit margin where the view reads the lamp red or yellow (its
+    state's argmax), -inf elsewhere: the expert's hazard is a red or yellow light whose
+    trigger the safety box reaches, so a hazard the view sees with a green, or no, lamp
+    is no hazard (a CoT consistent in itself)."""
+    red = torch.isin(logits["light_state"].argmax(dim=1),
+                     torch.tensor([int(LightState.RED), int(LightState.YELLOW)]))
+    return torch.where(red, margin(logits["light_hazard"], 1), -torch.inf)
+
+
 def light_loss(out: Mapping[str, torch.Tensor], labels: Mapping[str, np.ndarray]
                ) -> torch.Tensor:
     """Cross-entropy of the light state plus that of the light hazard, batch means."""
@@ -200,8 +210,8 @@ def validation(logits: dict[str, np.ndarray], labels: dict[str, np.ndarray]) -> 
     truth = labels["light_state"]
     confusion = np.zeros((N_STATES, N_STATES), np.int64)
     np.add.at(confusion, (truth, state), 1)
-    hz = margin(torch.from_numpy(logits["light_hazard"]), 1).numpy()
-    thr, f1 = best_threshold(hz, labels["light_hazard"].astype(bool))
+    hz = hazard_margin({k: torch.from_numpy(v) for k, v in logits.items()}).numpy()
+    thr, f1 = best_threshold(np.maximum(hz, -1e6), labels["light_hazard"].astype(bool))
     lit = truth != int(LightState.NONE)
     return {"state_accuracy": round(float((state == truth).mean()), 4),
             "state_accuracy_lit": round(float((state[lit] == truth[lit]).mean()), 4),
@@ -263,9 +273,12 @@ def with_light_view(out: Mapping[str, torch.Tensor], thresholds: Mapping[str, fl
                     logits: Mapping[str, torch.Tensor], threshold: float
                     ) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
     """The main network's outputs and binary-head thresholds with the light view's light
-    heads (`logits`, (B, 4) and (B, 2)) and hazard `threshold` in place of its own: the CoT
-    is then assembled and decided from them as from the main network's."""
-    return (dict(out) | {k: logits[k] for k in ("light_state", "light_hazard")},
+    heads (`logits`, (B, 4) and (B, 2); the hazard as `hazard_margin`) and hazard `threshold`
+    in place of its own: the CoT is then assembled and decided from them as from the main
+    network's."""
+    hz = hazard_margin(logits)
+    hazard = torch.stack([torch.zeros_like(hz), hz], dim=1)
+    return (dict(out) | {"light_state": logits["light_state"], "light_hazard": hazard},
             dict(thresholds or {}) | {"light_hazard": threshold})
 
 
@@ -310,5 +323,5 @@ if __name__ == "__main__":
 
 
 __all__ = ["LIGHT_FILE", "LIGHT_INFO", "LightConfig", "LightNet", "crop", "crop_cache",
-           "jitter", "light_loss", "light_split", "load_light", "predict", "save_light",
-           "train_light", "validation", "with_light_view"]
+           "hazard_margin", "jitter", "light_loss", "light_split", "load_light", "predict",
+           "save_light", "train_light", "validation", "with_light_view"]

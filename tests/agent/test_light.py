@@ -4,11 +4,13 @@ deterministic, loadable) and its place in the driver's CoT."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
 import torch
 
+from agent.decision import margin
 from agent.driver import CheckpointDriver, DriverConfig
 from agent.light import (
     LIGHT_FILE,
@@ -16,9 +18,11 @@ from agent.light import (
     LightConfig,
     LightNet,
     crop_cache,
+    hazard_margin,
     load_light,
     save_light,
     train_light,
+    with_light_view,
 )
 from dataset.reader import ClipDataset, decode_jpeg
 from expert.cot import FinalDecision
@@ -35,6 +39,18 @@ def test_outputs_and_bad_config():
     assert o["light_state"].shape == (5, len(LightState)) and o["light_hazard"].shape == (5, 2)
     with pytest.raises(ValueError, match="top_rows 4"):
         LightConfig(top_rows=4)
+
+
+def test_a_hazard_needs_a_red_or_yellow_lamp():
+    state = torch.tensor([[0.0, 5.0, 0.0, 0.0], [0.0, 0.0, 0.0, 5.0], [0.0, 0.0, 5.0, 0.0],
+                          [5.0, 0.0, 0.0, 0.0]])  # green, red, yellow, none
+    hazard = torch.tensor([[0.0, 3.0]] * 4)
+    m = hazard_margin({"light_state": state, "light_hazard": hazard})
+    assert m.tolist() == [-math.inf, 3.0, 3.0, -math.inf]
+    out, thr = with_light_view({"x": torch.zeros(4)}, {"junction": 0.5},
+                               {"light_state": state, "light_hazard": hazard}, 1.0)
+    assert thr == {"junction": 0.5, "light_hazard": 1.0} and "x" in out
+    assert (margin(out["light_hazard"], 1) > 1.0).tolist() == [False, True, True, False]
 
 
 def test_crops_are_the_top_rows_and_are_found_again(tmp_path):
