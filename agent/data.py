@@ -35,20 +35,28 @@ def open_split(data: Path, split: str, n_frames: int,
                                  preload=preload, cameras=tuple(cameras) or None)
 
 
+def with_split(data: Sequence[Path], split: str) -> list[Path]:
+    """The dataset folders of `data` whose manifest has shards of `split`, in order; a split
+    that no folder has raises naming the folders (a small folder, a DAgger round of a few
+    scenarios, may lack one)."""
+    def has(d: Path) -> bool:
+        manifest = json.loads((Path(d) / "meta" / "manifest.json").read_text())
+        return any(s["split"] == split for s in manifest["shards"])
+
+    found = [Path(d) for d in data if has(d)]
+    if not found:
+        raise ValueError(f"no dataset of {[str(d) for d in data]} has a {split!r} split")
+    return found
+
+
 def open_clips(data: Sequence[Path], split: str, cfg: AgentConfig, preload: bool = False
                ) -> list[Dataset]:
     """`open_split` of each dataset folder in `data` that has the split, as the model of `cfg`
     takes them: its frames, resolution and views (the cameras must match: `dataset_info`).
     A small folder (a DAgger round of a few scenarios) may lack a split; one that no folder
     has raises naming the folders."""
-    def has(d: Path) -> bool:
-        manifest = json.loads((Path(d) / "meta" / "manifest.json").read_text())
-        return any(s["split"] == split for s in manifest["shards"])
-
-    found = [d for d in data if has(d)]
-    if not found:
-        raise ValueError(f"no dataset of {[str(d) for d in data]} has a {split!r} split")
-    return [open_split(d, split, cfg.n_frames, cfg.image_hw, preload, cfg.views) for d in found]
+    return [open_split(d, split, cfg.n_frames, cfg.image_hw, preload, cfg.views)
+            for d in with_split(data, split)]
 
 
 def join_clips(clips: Sequence[Dataset], only_ok: bool = False) -> Dataset:

@@ -35,7 +35,7 @@ def collect(model: nn.Module, loader: DataLoader, device: torch.device,
     (agent.light.with_light_view)."""
     parts: dict[str, list[np.ndarray]] = {}
     model.eval()
-    seen = 0
+    seen, thr = 0, thresholds
     with torch.inference_mode():
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
@@ -44,10 +44,10 @@ def collect(model: nn.Module, loader: DataLoader, device: torch.device,
                 n = len(batch["final_decision"])
                 logits = {k: torch.from_numpy(v[seen:seen + n]).to(device)
                           for k, v in light[0].items()}
-                out, thresholds = with_light_view(out, thresholds, logits, light[1])
+                out, thr = with_light_view(out, thresholds, logits, light[1])
                 seen += n
-            final, _ = final_decisions(out, {k: batch[k] for k in DECISION_INPUTS}, thresholds)
-            classes = predicted_classes(out, thresholds)
+            final, _ = final_decisions(out, {k: batch[k] for k in DECISION_INPUTS}, thr)
+            classes = predicted_classes(out, thr)
             rows = {"final_pred": final, "final_gt": batch["final_decision"],
                     "pred_wp": out["waypoints"], "gt_wp": batch["waypoints"],
                     "path_class": batch["path_class"]}

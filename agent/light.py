@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from agent.calibration import best_threshold
+from agent.data import with_split
 from agent.decision import margin
 from dataset.reader import ClipDataset
 from dataset.shards import MANIFEST
@@ -136,16 +137,11 @@ def light_split(data: Sequence[Path], split: str, cfg: LightConfig
     """(crops per folder, labels of all rows concatenated, (rows, 2) folder and row) of the
     folders in `data` that have the split, in that order."""
     crops, labels, where = [], [], []
-    for d in data:
-        manifest = json.loads((Path(d) / MANIFEST).read_text())
-        if not any(s["split"] == split for s in manifest["shards"]):
-            continue
-        c, lab = crop_cache(Path(d), split, cfg)
+    for d in with_split(data, split):
+        c, lab = crop_cache(d, split, cfg)
         crops.append(c)
         labels.append(lab)
         where.append(np.stack([np.full(len(c), len(crops) - 1), np.arange(len(c))], axis=1))
-    if not crops:
-        raise ValueError(f"no dataset of {[str(d) for d in data]} has a {split!r} split")
     names = ("light_state", "light_hazard")
     return crops, {n: np.concatenate([lab[n] for lab in labels]) for n in names}, \
         np.concatenate(where)
