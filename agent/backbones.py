@@ -13,6 +13,7 @@ output of a frame never changes, so training can compute it once per dataset fra
 from __future__ import annotations
 
 import copy
+import warnings
 from collections.abc import Callable
 from itertools import pairwise
 from pathlib import Path
@@ -137,9 +138,9 @@ def _video_swin_t(cfg: AgentConfig) -> nn.Module:
 class FrozenTrunk(nn.Module):
     """EfficientNet-Lite0's stem and first `blocks` blocks, frozen: no gradients, batch norm
     always in eval mode (its ImageNet statistics). It runs as a copy with every batch norm
-    folded into its conv, in channels-last layout (about 2x faster on a CPU than the plain
-    network, within float32 rounding of it); the copy is not part of the state dict and is
-    rebuilt after a state dict is loaded.
+    folded into its conv, traced and frozen for inference per input shape (FrozenTrunk._graph;
+    within float32 rounding of the plain network); the copy is not part of the state dict and
+    is rebuilt after a state dict is loaded.
 
     fine: the index of a stride-16 block whose output is kept too, folded 2x2 into channels
     (space to depth) and put before the last block's channels: one (N, 4 C_fine + C_k, H/32,
@@ -152,9 +153,14 @@ class FrozenTrunk(nn.Module):
         self.blocks = blocks
         self.fine = fine
         self._fast: list[EfficientNetLite0] = []  # a list: not a registered submodule
+        self._graphs: dict[tuple[int, ...], torch.jit.ScriptModule] = {}  # by input shape
         for p in self.parameters():
             p.requires_grad_(False)
-        self.register_load_state_dict_post_hook(lambda module, _: module._fast.clear())
+        self.register_load_state_dict_post_hook(lambda module, _: module._drop_fast())
+
+    def _drop_fast(self) -> None:
+        self._fast.clear()
+        self._graphs.clear()
 
     def train(self, mode: bool = True) -> FrozenTrunk:
         return super().train(False)
@@ -169,24 +175,51 @@ class FrozenTrunk(nn.Module):
             for m, conv, bn in pairs:
                 setattr(m, conv, fuse_conv_bn_eval(getattr(m, conv), getattr(m, bn)))
                 setattr(m, bn, nn.Identity())
-            self._fast.append(net.to(memory_format=torch.channels_last))
+            self._fast.append(net)
         return self._fast[0]
+
+    def _graph(self, frames: torch.Tensor) -> torch.jit.ScriptModule:
+        """The folded trunk traced for the shape of `frames` and frozen for inference (oneDNN
+        convolutions with their ReLU6 fused: about 2x the eager network's speed on a CPU;
+        other devices run the folded network eagerly);
+        one graph per input shape, made at its first use."""
+        key = tuple(frames.shape)
+        if key not in self._graphs:
+            with warnings.catch_warnings():  # the fine map's padding is traced as constants
+                warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                traced = torch.jit.trace(TrunkPass(self._fused(), self.blocks, self.fine).eval(),
+                                         frames, check_trace=False)
+            self._graphs[key] = torch.jit.optimize_for_inference(torch.jit.freeze(traced))
+        return self._graphs[key]
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         """frames float (N, 3, H, W) in [0, 1] -> (N, C, H/32, W/32), contiguous (C: the
         channels of the last frozen block, plus 4x the fine block's)."""
         with torch.no_grad():
-            x = frames.contiguous(memory_format=torch.channels_last)
-            net = self._fused()
-            if self.fine is None:
-                return net.features(x, slice(0, self.blocks)).contiguous()
-            fine = net.features(x, slice(0, self.fine + 1))
-            x = fine
-            for b in net._blocks[self.fine + 1: self.blocks]:
-                x = b(x)
-            h, w = x.shape[-2:]  # the fine map padded to 2h x 2w, then 2x2 into channels
-            fine = F.pad(fine, (0, 2 * w - fine.shape[-1], 0, 2 * h - fine.shape[-2]))
-            return torch.cat([F.pixel_unshuffle(fine, 2), x], dim=1).contiguous()
+            x = frames.float().contiguous()
+            if x.device.type != "cpu":  # the traced graph is the CPU's fast path
+                return TrunkPass(self._fused(), self.blocks, self.fine)(x).contiguous()
+            return self._graph(x)(x).contiguous()
+
+
+class TrunkPass(nn.Module):
+    """What FrozenTrunk computes, on its folded network (traced by FrozenTrunk._graph)."""
+
+    def __init__(self, net: EfficientNetLite0, blocks: int, fine: int | None):
+        super().__init__()
+        self.net, self.blocks, self.fine = net, blocks, fine
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        net = self.net
+        if self.fine is None:
+            return net.features(x, slice(0, self.blocks))
+        fine = net.features(x, slice(0, self.fine + 1))
+        x = fine
+        for b in net._blocks[self.fine + 1: self.blocks]:
+            x = b(x)
+        h, w = x.shape[-2:]  # the fine map padded to 2h x 2w, then 2x2 into channels
+        fine = F.pad(fine, (0, 2 * w - fine.shape[-1], 0, 2 * h - fine.shape[-2]))
+        return torch.cat([F.pixel_unshuffle(fine, 2), x], dim=1)
 
 
 FINE_BLOCK = 10  # EfficientNet-Lite0's last stride-16 block (112 channels)

@@ -10,7 +10,9 @@ then the rest on the clip's trunk features; `cpu_effnet_light` adds the light vi
 agent runs it. Random weights and images: speed does not depend on them.
 Prints one JSON object as its last line: cpu_small_fps, cpu_effnet_fps,
 cpu_effnet_light_fps, cpu_effnet_ms_fps, paper_fps (median over the timed steps),
-parameter counts, device.
+parameter counts, device; trunk_ms (the frozen trunk on one frame's three views) and
+trunk_traced_vs_eager, its speed against the same folded network run eagerly (the baseline
+before the trunk was traced), interleaved in the same run.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import time
 import numpy as np
 import torch
 
+from agent.backbones import TrunkPass
 from agent.config import get_config
 from agent.decision import final_decisions
 from agent.light import LightConfig, LightNet, with_light_view
@@ -83,6 +86,26 @@ def fps_frozen(name: str, steps: int, light: bool = False) -> tuple[float, int]:
     return 1.0 / float(np.median(times)), count_parameters(model) + extra
 
 
+def trunk_speedup(steps: int) -> tuple[float, float]:
+    """(median ms of the frozen trunk on one frame's three views as the driver runs it: folded,
+    traced and frozen (agent.backbones.FrozenTrunk), its ratio to the same folded network run
+    eagerly: the baseline before the trace)."""
+    cfg = get_config("cpu-effnet", pretrained=False)
+    trunk = DriveCoTAgent(cfg).eval().backbone.trunk
+    eager = TrunkPass(trunk._fused(), trunk.blocks, trunk.fine).eval()
+    x = torch.rand(cfg.n_views, 3, *cfg.image_hw)
+    times: dict[str, list[float]] = {"traced": [], "eager": []}
+    with torch.inference_mode():
+        for i in range(steps + 2):  # interleaved, two warm-up rounds
+            for name, f in (("traced", trunk), ("eager", eager)):
+                t0 = time.perf_counter()
+                f(x)
+                if i >= 2:
+                    times[name].append(time.perf_counter() - t0)
+    traced, base = (float(np.median(times[k])) for k in ("traced", "eager"))
+    return 1e3 * traced, base / traced
+
+
 def cpu_name() -> str:
     try:
         with open("/proc/cpuinfo") as f:
@@ -103,12 +126,14 @@ def main() -> None:
     effnet_fps, effnet_params = fps_frozen("cpu-effnet", args.steps)
     light_fps, light_params = fps_frozen("cpu-effnet", args.steps, light=True)
     ms_fps, ms_params = fps_frozen("cpu-effnet-ms", args.steps)
+    trunk_ms, trunk_ratio = trunk_speedup(args.steps)
     paper_fps, paper_params = (fps("paper", args.paper_steps)
                                if importlib.util.find_spec("torchvision") else (None, None))
     print(json.dumps({
         "cpu_small_fps": round(small_fps, 1), "cpu_effnet_fps": round(effnet_fps, 1),
         "cpu_effnet_light_fps": round(light_fps, 1), "cpu_effnet_light_params": light_params,
         "cpu_effnet_ms_fps": round(ms_fps, 1), "cpu_effnet_ms_params": ms_params,
+        "trunk_ms": round(trunk_ms, 1), "trunk_traced_vs_eager": round(trunk_ratio, 2),
         "paper_fps": None if paper_fps is None else round(paper_fps, 3),
         "cpu_small_params": small_params, "cpu_effnet_params": effnet_params,
         "paper_params": paper_params,

@@ -68,6 +68,9 @@ def test_the_frozen_trunk_is_frozen_and_fast_path_matches_the_plain_one():
     with torch.no_grad():
         plain = trunk.net.features(frames, slice(0, trunk.blocks))
     assert torch.allclose(fast, plain, atol=1e-4)
+    # one traced graph per input shape: another batch size is traced anew, not mis-shaped
+    assert torch.allclose(trunk(frames[1:]), fast[1:], atol=1e-5)
+    assert len(trunk._graphs) == 2
 
 
 def test_features_and_images_give_the_same_outputs():
