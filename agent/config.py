@@ -7,11 +7,13 @@ Units: image sizes in pixels (height, width); speeds km/h; distances m.
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
+
+import sim.fields
+from sim.fields import from_mapping
 
 
 @dataclass(frozen=True)
@@ -78,16 +80,14 @@ class AgentConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> AgentConfig:
-        """The inverse of `to_dict` (JSON turns tuples into lists; they are turned back)."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(values) - names
-        if unknown:
-            raise ValueError(f"unknown AgentConfig fields: {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+        """The inverse of `to_dict`, through JSON or not (sim.fields.from_mapping: lists back
+        to tuples; unknown keys, missing and wrongly typed fields raise naming them)."""
+        return from_mapping(cls, values)
 
     @classmethod
     def from_file(cls, path: str | Path) -> AgentConfig:
-        return cls.from_dict(json.loads(Path(path).read_text()))
+        """A JSON file of AgentConfig fields; errors name the file."""
+        return sim.fields.from_file(cls, path)
 
 
 CONFIGS: dict[str, AgentConfig] = {}

@@ -16,9 +16,7 @@ below 0.1 m/s, "moving"): random or state-dependent errors.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -26,6 +24,7 @@ from agent.driver import CoTDriver, DriverConfig
 from expert.cot import AheadDecision, CollisionActor, CoT, decide
 from expert.navigation import Navigation
 from expert.policy import Expert
+from sim.fields import from_mapping, read_json_object
 from sim.map import Map
 from sim.route import Route
 
@@ -106,13 +105,9 @@ class CorruptedExpertDriver(CoTDriver):
     @classmethod
     def from_config(cls, path: str) -> CorruptedExpertDriver:
         """From a JSON file (module docstring); unknown keys raise naming the file."""
-        d = json.loads(Path(path).read_text())
-        names = {f.name for f in fields(Corruption)} | {"driver"}
-        if not isinstance(d, dict) or set(d) - names:
-            raise ValueError(f"{path}: expected a JSON object with keys from {sorted(names)}, "
-                             f"got {d!r}")
-        driver = DriverConfig(**d.pop("driver", {}))
-        return cls(Corruption(**d), driver)
+        d = read_json_object(path)
+        driver = from_mapping(DriverConfig, d.pop("driver", {}), where=f"{path}: driver")
+        return cls(from_mapping(Corruption, d, where=path), driver)
 
     def reset(self, world_map: Map, route: Route) -> None:
         super().reset(world_map, route)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,7 @@ from expert.forecast import pid_control
 from expert.navigation import Navigation, navigation
 from expert.pid import PID
 from expert.route_view import RouteView, to_ego
+from sim.fields import from_file
 from sim.map import Map
 from sim.route import Route
 from sim.sensors.camera import CameraSpec, rig
@@ -286,16 +287,9 @@ class CheckpointDriver(CoTDriver):
     @classmethod
     def from_config_file(cls, run: str | Path, config_file: str = "") -> CheckpointDriver:
         """The driver of `run` with DriverConfig fields from a JSON file (drivecot-eval's
-        --agent-config); defaults when `config_file` is empty. Unknown fields raise naming
-        the file."""
-        if not config_file:
-            return cls(run)
-        d = json.loads(Path(config_file).read_text())
-        names = {f.name for f in fields(DriverConfig)}
-        if not isinstance(d, dict) or set(d) - names:
-            raise ValueError(f"{config_file}: expected a JSON object of DriverConfig fields "
-                             f"{sorted(names)}, got {d!r}")
-        return cls(run, DriverConfig(**d))
+        --agent-config); defaults when `config_file` is empty. Unknown fields and bad values
+        raise naming the file (sim.fields.from_file)."""
+        return cls(run, from_file(DriverConfig, config_file) if config_file else None)
 
     def reset(self, world_map: Map, route: Route) -> None:
         super().reset(world_map, route)

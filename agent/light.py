@@ -41,6 +41,7 @@ from agent.data import with_split
 from agent.decision import margin
 from dataset.reader import ClipDataset
 from dataset.shards import MANIFEST
+from sim.fields import from_mapping
 from sim.types import LightState
 
 LIGHT_FILE, LIGHT_INFO, LIGHT_STATE = "light.pt", "light.json", "light_train.pt"
@@ -63,11 +64,6 @@ class LightConfig:
         if self.top_rows < 8 or not self.widths:
             raise ValueError(f"LightConfig: top_rows {self.top_rows} must be >= 8 and widths "
                              f"{self.widths} at least one stage")
-
-    @classmethod
-    def from_dict(cls, d: dict) -> LightConfig:
-        return cls(view=d["view"], top_rows=int(d["top_rows"]), widths=tuple(d["widths"]),
-                   grid=tuple(d["grid"]))
 
 
 class LightNet(nn.Module):
@@ -291,7 +287,7 @@ def load_light(run: Path) -> tuple[LightNet, float] | None:
     if not path.exists():
         return None
     st = torch.load(path, weights_only=True)
-    net = LightNet(LightConfig.from_dict(st["config"]))
+    net = LightNet(from_mapping(LightConfig, st["config"], where=str(path)))
     net.load_state_dict(st["model"])
     info = json.loads((Path(run) / LIGHT_INFO).read_text())
     return net.eval(), float(info["hazard_threshold"])

@@ -50,7 +50,8 @@ from sim.fields import check_field_types
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation settings; `lr` is the peak learning rate, `batch_size` per process."""
+    """Optimisation settings; `lr` is the peak learning rate, `batch_size` per process. A JSON
+    file of any subset of them loads with `sim.fields.from_file(TrainConfig, path)`."""
 
     epochs: int = 20
     batch_size: int = 8

@@ -4,13 +4,13 @@ that work (the README's main job uses them as they are)."""
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import sim.fields
 from dataset.schema import VIEWS
 from scenarios.runner import ROUTE_PEDESTRIANS, ROUTE_VEHICLES
-from sim.fields import check_field_types
+from sim.fields import check_field_types, from_mapping
 from sim.sensors.camera import RIG_TABLE, CameraSpec, rig
 from sim.sensors.lidar import LidarSpec
 
@@ -103,28 +103,14 @@ class GenerateConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> GenerateConfig:
-        """Inverse of `to_dict` (lists back to tuples); unknown keys raise naming them."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(d) - names)
-        if bad:
-            raise ValueError(f"GenerateConfig: unknown keys {bad}; known: {sorted(names)}")
-        return cls(**{k: _tuple(v) for k, v in d.items()})
+        """Inverse of `to_dict`, through JSON or not (sim.fields.from_mapping: lists back to
+        tuples; unknown keys and wrong types raise naming them)."""
+        return from_mapping(cls, d)
 
     @classmethod
     def from_file(cls, path: str | Path) -> GenerateConfig:
         """A JSON file of GenerateConfig fields (any subset); errors name the file."""
-        try:
-            d = json.loads(Path(path).read_text())
-            if not isinstance(d, dict):
-                raise ValueError("must hold a JSON object of GenerateConfig fields")
-            return cls.from_dict(d)
-        except (OSError, ValueError, TypeError) as e:
-            raise ValueError(f"{path}: {e}") from None
-
-
-def _tuple(v):
-    """JSON lists (nested too) back to the tuples the config holds."""
-    return tuple(_tuple(x) for x in v) if isinstance(v, list) else v
+        return sim.fields.from_file(cls, path)
 
 
 def parse_resolution(text: str) -> tuple[int, int]:

@@ -87,7 +87,9 @@ class PIDGains:
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    """The expert's constants. Paper values unless marked 'ours'."""
+    """The expert's constants. Paper values unless marked 'ours'. A JSON file of any subset
+    of them (nested objects for `lon`, `lat`, `ahead`, `yield_ev`) loads with
+    `sim.fields.from_file(ExpertConfig, path)`."""
 
     fps: int = 20
     # safety box for lights and stop signs

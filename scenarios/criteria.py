@@ -127,7 +127,8 @@ class Infraction:
 @dataclass(frozen=True)
 class CriteriaConfig:
     """Thresholds of the criteria (m, s, m/s). Defaults are the leaderboard's where it has one
-    and documented choices of ours otherwise (see the module docstring)."""
+    and documented choices of ours otherwise (see the module docstring). A JSON file of any
+    subset of them loads with `sim.fields.from_file(CriteriaConfig, path)`."""
 
     min_collision_speed_mps: float = 0.1
     merge_s: float = 5.0

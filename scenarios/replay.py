@@ -35,8 +35,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from scenarios.runner import Scenario, config_from_dict
+from scenarios.runner import Scenario
 from sim.actors import ActorTable
+from sim.config import WorldConfig
 from sim.route import Route
 from sim.sensors.camera import CameraSpec, rig
 from sim.sensors.weather import Weather, weather_at
@@ -90,7 +91,7 @@ def replay_worlds(log: RunLog | Path | str, scenarios: Sequence[Scenario] = ()
     yielded each time, stepped in between."""
     if not isinstance(log, RunLog):
         log = RunLog.load(log)
-    world = World(config_from_dict(log.meta["config"]))
+    world = World(WorldConfig.from_dict(log.meta["config"]))
     route = log.route
     start = log.meta.get("start") or [*route.points[0], route.heading[0]]
     world.reset(int(log.meta["seed"]), np.asarray(start[:2], float), float(start[2]),

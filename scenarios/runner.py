@@ -60,7 +60,7 @@ from scenarios.criteria import AGENT_CRASHED, MAX_TIME, Criteria, CriteriaConfig
 from scenarios.deadline import LEADERBOARD_TIMEOUT_S, Watchdog
 from scenarios.evaluation import scenario_type
 from scenarios.metrics import route_results
-from sim.config import SUB_CONFIGS, WorldConfig
+from sim.config import WorldConfig
 from sim.follower import RouteFollower
 from sim.map import Map
 from sim.route import Route
@@ -148,22 +148,9 @@ class RunResult:
 
 
 def config_to_dict(config: WorldConfig) -> dict:
-    """A WorldConfig as plain JSON-able data (nested traffic / ego configs as dicts)."""
+    """A WorldConfig as plain JSON-able data (nested traffic / ego configs as dicts); the
+    inverse is `WorldConfig.from_dict`."""
     return json.loads(json.dumps(dataclasses.asdict(config)))
-
-
-def _tuples(d: dict) -> dict:
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-
-
-def config_from_dict(d: dict) -> WorldConfig:
-    """Inverse of `config_to_dict` (JSON lists back to the tuples the configs hold)."""
-    d = dict(d)
-    for k in SUB_CONFIGS:
-        if isinstance(d.get(k), dict):
-            d[k] = _tuples(d[k])
-    d["map_params"] = _tuples(d.get("map_params", {}))
-    return WorldConfig.from_dict(d)
 
 
 class _Recorder:

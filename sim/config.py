@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
 from sim.corridor import CorridorConfig
 from sim.ego import EgoConfig
+from sim.fields import from_mapping
 from sim.maps import map_params
 from sim.sensors.weather import Weather, weather_from_name
 from sim.traffic import TrafficConfig
 
 DT = 1.0 / 20.0  # the fixed simulation step (s)
-SUB_CONFIGS = {"traffic": TrafficConfig, "ego": EgoConfig, "corridor": CorridorConfig}
 
 
 @dataclass(frozen=True)
@@ -66,33 +65,11 @@ class WorldConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> WorldConfig:
-        """Build from a flat dict; nested `traffic` / `ego` / `corridor` dicts override those
-        configs.
-        A `weather` dict gives a `Weather` by field names (as `dataclasses.asdict` writes it).
-        Unknown keys raise ValueError naming the key."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        kw: dict[str, Any] = {}
-        for k, v in d.items():
-            if k not in names:
-                raise ValueError(f"config: unknown key {k!r} (value {v!r}); known: {sorted(names)}")
-            if k in SUB_CONFIGS and isinstance(v, dict):
-                sub = SUB_CONFIGS[k]
-                sub_names = {f.name for f in dataclasses.fields(sub)}
-                for kk in v:
-                    if kk not in sub_names:
-                        raise ValueError(f"config: unknown key {k}.{kk!r} (value {v[kk]!r})")
-                v = sub(**v)
-            if k == "weather" and isinstance(v, dict):
-                w_names = {f.name for f in dataclasses.fields(Weather)}
-                for kk in v:
-                    if kk not in w_names:
-                        raise ValueError(f"config: unknown key weather.{kk!r} (value {v[kk]!r})")
-                try:
-                    v = Weather(**v)
-                except ValueError as e:
-                    raise ValueError(f"config: 'weather': {e}") from None
-            kw[k] = v
-        return cls(**kw)
+        """Build from a dict as `dataclasses.asdict` writes it, through JSON or not (any subset
+        of the fields): nested `traffic` / `ego` / `corridor` dicts override those configs, a
+        `weather` dict gives a `Weather` by field names. Unknown keys and wrong types raise
+        ValueError naming them (sim.fields.from_mapping)."""
+        return from_mapping(cls, d)
 
 
 def resolve_weather(weather: str | Weather) -> Weather:

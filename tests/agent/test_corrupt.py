@@ -64,5 +64,5 @@ def test_config_file_and_bad_values(tmp_path):
     with pytest.raises(ValueError, match=r"must be in \[0, 1\]"):
         Corruption(fn={"light_hazard": 2.0})
     path.write_text(json.dumps({"rate": 1}))
-    with pytest.raises(ValueError, match=r"c\.json: expected a JSON object"):
+    with pytest.raises(ValueError, match=r"c\.json: Corruption: unknown key 'rate' \(value 1\)"):
         CorruptedExpertDriver.from_config(str(path))

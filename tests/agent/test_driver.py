@@ -91,7 +91,7 @@ def test_driver_config_from_file(tmp_path):
     assert d.config == DriverConfig(every_ticks=2, prior_correction=True)
     assert d.thresholds == prior_thresholds(d.mcfg.focal_alpha)
     conf.write_text(json.dumps({"speed": 3}))
-    with pytest.raises(ValueError, match=r"conf\.json: expected a JSON object of DriverConfig"):
+    with pytest.raises(ValueError, match=r"conf\.json: DriverConfig: unknown key 'speed'"):
         CheckpointDriver.from_config_file(run, str(conf))
 
 

@@ -15,7 +15,6 @@ from scenarios.replay import main as replay_main
 from scenarios.runner import (
     DRIVERS,
     FollowerDriver,
-    config_from_dict,
     config_to_dict,
     make_driver,
     run_route,
@@ -57,7 +56,7 @@ def test_run_log_contents(busy_run):
     assert log.actors["actor_xy"].shape == (res.ticks + 1, n.max(), 2)
     assert (log.actors["actor_id"][:, 0] == 0).all()  # the ego first
     assert log.decisions and all(d for d in log.decisions)  # the expert's CoT decisions
-    cfg = config_from_dict(log.meta["config"])
+    cfg = WorldConfig.from_dict(log.meta["config"])
     assert cfg == BUSY and config_to_dict(cfg) == log.meta["config"]
 
 
@@ -168,7 +167,7 @@ def test_world_config_carries_a_weather_value():
     w = Weather(sun_altitude_angle=20.0, precipitation=30.0)
     cfg = WorldConfig(map="urban", vehicles_count=0, pedestrians_count=0, weather=w)
     assert World(cfg).weather == w
-    assert config_from_dict(config_to_dict(cfg)) == cfg
+    assert WorldConfig.from_dict(config_to_dict(cfg)) == cfg
     with pytest.raises(ValueError, match=r"'weather'.*NoSuchPreset"):
         WorldConfig(weather="NoSuchPreset")
     with pytest.raises(ValueError, match="weather"):
