@@ -35,11 +35,14 @@ def save_model(run: Path, model: nn.Module, cfg: AgentConfig, name: str = MODEL_
 
 
 def run_and_weights(path: str | Path) -> tuple[Path, Path]:
-    """(run folder, weights file) of a run folder (its model.pt) or of a weights file in one
-    (RUN/best.pt), "default" the shipped agent's best.pt; a clear error when neither
+    """(run folder, weights file) of a run folder (its model.pt, or its best.pt where it has
+    no model.pt, as a shipped folder such as agent/weights/default) or of a weights file in
+    one (RUN/best.pt), "default" the shipped agent's best.pt; a clear error when neither
     exists."""
     path = DEFAULT_RUN / BEST_FILE if str(path) == "default" else Path(path)
     run, weights = (path.parent, path) if path.suffix == ".pt" else (path, path / MODEL_FILE)
+    if path.suffix != ".pt" and not weights.is_file() and (path / BEST_FILE).is_file():
+        weights = path / BEST_FILE
     for p in (weights, run / CONFIG_FILE):
         if not p.is_file():
             raise FileNotFoundError(f"{p}: no such file (expected a drivecot-train run folder "

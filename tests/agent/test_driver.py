@@ -107,6 +107,11 @@ def test_a_weights_file_is_what_loads(tmp_path):
     assert not torch.equal(CheckpointDriver(run).model.gru.out.bias, other.gru.out.bias)
     (run / MODEL_FILE).unlink()  # a folder with only best.pt still runs from best.pt
     assert CheckpointDriver(run / BEST_FILE).run == run
+    from_folder = CheckpointDriver(run)  # as the shipped agent/weights/default: no model.pt
+    assert torch.equal(from_folder.model.gru.out.bias, other.gru.out.bias)
+    (run / BEST_FILE).unlink()
+    with pytest.raises(FileNotFoundError, match=r"model\.pt: no such file"):
+        CheckpointDriver(run)
 
 
 def test_calibration_of_the_run_is_applied_unless_switched_off(tmp_path):
