@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from expert.config import ExpertConfig
-from expert.cot import DEFAULT, AheadDecision, CollisionActor, CoT, FinalDecision
+from expert.cot import DEFAULT, AheadDecision, CollisionActor, CoT, FinalDecision, PathClass
 from expert.formulas import collision_horizon_frames, safety_distance_m
 from sim.types import LightState, RoadOption
 
@@ -128,8 +128,26 @@ def _collision(cot: CoT, rng: np.random.Generator, cfg: ExpertConfig) -> str:
     return _pick(rng, _COLLISION_NONE, horizon=horizon)
 
 
+LANE_SIDE_M = 0.1  # the last waypoint this far (m) to one side names the lane change's side
+
+
+def command_words(cot: CoT) -> str:
+    """What the ego will do next, as the junction sentence says it: the command's words, but
+    a lane change that the planned path makes under a lane-follow (or no) command is named as
+    one, on the side of the last waypoint (ego frame, y right; "change lanes" where it lies
+    within LANE_SIDE_M of straight ahead)."""
+    cmd = RoadOption(cot.command)
+    if (PathClass(cot.path_class) == PathClass.LANE_CHANGE
+            and cmd in (RoadOption.LANEFOLLOW, RoadOption.VOID)):
+        y = float(np.asarray(cot.waypoints)[-1, 1])
+        if abs(y) < LANE_SIDE_M:
+            return "change lanes"
+        return _COMMAND[RoadOption.CHANGELANELEFT if y < 0 else RoadOption.CHANGELANERIGHT]
+    return _COMMAND[cmd]
+
+
 def _junction(cot: CoT, rng: np.random.Generator) -> str:
-    cmd = _COMMAND[RoadOption(cot.command)]
+    cmd = command_words(cot)
     if cot.junction:
         return _pick(rng, _JUNCTION_INSIDE, cmd=cmd)
     if math.isfinite(cot.junction_distance_m):
@@ -199,4 +217,4 @@ def annotate(cot: CoT, rng: np.random.Generator, cfg: ExpertConfig = DEFAULT
     }
 
 
-__all__ = ["annotate", "kmh", "metres", "reason"]
+__all__ = ["annotate", "command_words", "kmh", "metres", "reason"]

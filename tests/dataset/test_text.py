@@ -8,7 +8,7 @@ import pytest
 
 from dataset import schema
 from dataset.text import annotate, kmh, metres
-from expert.cot import AheadDecision, CollisionActor, FinalDecision
+from expert.cot import AheadDecision, CollisionActor, FinalDecision, PathClass
 from sim.types import LightState, RoadOption
 from tests.dataset.helpers import make_cot
 
@@ -101,3 +101,31 @@ def test_every_collision_actor_has_words():
     assert "obstacle" in annotate(make_cot(collision_hazard=True,
                                            collision_actor=CollisionActor.STATIC),
                                   rng)["text_collision"]
+
+
+def test_a_lane_change_under_lane_follow_is_named_with_its_side():
+    left = np.zeros((10, 2))
+    left[:, 1] = -np.linspace(0.0, 3.5, 10)  # y right: the path moves to the left lane
+    for rng_seed in range(3):  # every phrasing
+        out = annotate(make_cot(path_class=PathClass.LANE_CHANGE, waypoints=left),
+                       np.random.default_rng(rng_seed))["text_junction"]
+        assert "change to the left lane" in out and "follow the lane" not in out
+    right = annotate(make_cot(path_class=PathClass.LANE_CHANGE, waypoints=-left),
+                     np.random.default_rng(0))["text_junction"]
+    assert "change to the right lane" in right
+    level = annotate(make_cot(path_class=PathClass.LANE_CHANGE), np.random.default_rng(0))
+    assert "change lanes" in level["text_junction"]
+    straight = annotate(make_cot(waypoints=left), np.random.default_rng(0))  # path: straight
+    assert "follow the lane" in straight["text_junction"]
+    turn = annotate(make_cot(path_class=PathClass.LANE_CHANGE, waypoints=left,
+                             junction_distance_m=12.0, command=RoadOption.RIGHT),
+                    np.random.default_rng(0))  # the junction's command is what it says
+    assert "turn right" in turn["text_junction"] and "lane" not in turn["text_junction"]
+
+
+def test_the_lane_change_words_draw_nothing_from_the_generator():
+    cot = make_cot(path_class=PathClass.LANE_CHANGE, waypoints=np.full((10, 2), -2.0))
+    a, b = np.random.default_rng(4), np.random.default_rng(4)
+    annotate(cot, a)
+    annotate(make_cot(), b)
+    assert a.integers(1 << 30) == b.integers(1 << 30)
