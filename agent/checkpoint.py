@@ -14,7 +14,8 @@ import torch
 from torch import nn
 
 from agent.config import AgentConfig
-from agent.model import DriveCoTAgent
+from agent.model import DriveCoTAgent, WaypointGRU
+from sim.fields import from_mapping, read_json_object
 
 MODEL_FILE, CONFIG_FILE, STATE_FILE = "model.pt", "config.json", "train_state.pt"
 BEST_FILE = "best.pt"  # the epoch with the best validation score (else the last one)
@@ -53,11 +54,13 @@ def run_and_weights(path: str | Path) -> tuple[Path, Path]:
 def load_model(path: str | Path, map_location: str | torch.device = "cpu") -> DriveCoTAgent:
     """The model of a run folder or weights file (`run_and_weights`), in eval mode. Its
     backbone is built without pretrained weights (the state_dict holds them all, a frozen
-    trunk's included)."""
+    trunk's included). A config.json without "near_point" was written before that field
+    existed: its model has no near point."""
     run, weights = run_and_weights(path)
-    cfg = AgentConfig.from_file(run / CONFIG_FILE)
-    model = DriveCoTAgent(AgentConfig.from_dict(cfg.to_dict() | {"pretrained": False,
-                                                                "pretrained_path": None}))
+    values = read_json_object(run / CONFIG_FILE)
+    values.setdefault("near_point", False)  # a run saved before the field existed
+    values |= {"pretrained": False, "pretrained_path": None}
+    model = DriveCoTAgent(from_mapping(AgentConfig, values, where=str(run / CONFIG_FILE)))
     model.load_state_dict(torch.load(weights, map_location=map_location, weights_only=True))
     return model.eval()
 
@@ -69,10 +72,13 @@ def init_state(model: DriveCoTAgent, source: DriveCoTAgent) -> dict[str, torch.T
     """The state dict that starts `model` from another run's `source` (drivecot-train
     --init): the source's tensors, all of the same shape; a `multiscale` EfficientNet model
     may start from a single-scale one, its fusion widened (`PretrainedVideoNet.widened_fuse`:
-    it then computes what the source does, and training adds the stride-16 features)."""
+    it then computes what the source does, and training adds the stride-16 features), and a
+    model with the near point from one without (`WaypointGRU.widened`, alike)."""
     state = source.state_dict()
     if model.cfg.multiscale and not source.cfg.multiscale and FUSE_WEIGHT in state:
         state[FUSE_WEIGHT] = model.backbone.widened_fuse(state[FUSE_WEIGHT])
+    if model.cfg.near_point and not source.cfg.near_point:
+        state = WaypointGRU.widened(state, "gru.")
     return state
 
 

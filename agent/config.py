@@ -29,7 +29,9 @@ class AgentConfig:
     `d_model` and adaptive average pooling to `pool_hw`; the tokens of all views pass an
     encoder of `enc_layers` and a decoder of `dec_layers` (`n_heads` heads, `ffn_dim` wide,
     `dropout`) with learnable task queries (`collision_queries` of them for collision). A GRU
-    with `gru_hidden` units rolls out `n_waypoints` waypoints. `direct_decision`: the
+    with `gru_hidden` units rolls out `n_waypoints` waypoints from the path token, the ego speed,
+    the command and the target point, and with `near_point` the near route point too (which
+    tells a parking spot's exit, the route beside the ego, from a bend). `direct_decision`: the
     "direct decision" variant, one head for the final decision instead of the CoT heads.
 
     Views: `views` names the dataset cameras the model takes, in order (`n_views` of them);
@@ -62,6 +64,7 @@ class AgentConfig:
     views: tuple[str, ...] = ()
     n_frames: int = 3
     n_waypoints: int = 10
+    near_point: bool = True
     direct_decision: bool = False
     focal_alpha: float = 0.95
     focal_gamma: float = 2.0

@@ -3,7 +3,7 @@
 The predicted classification and regression values are assembled into an `expert.cot.CoT`
 record, exactly as the labels are, and `expert.cot.decide` turns it into the final decision and
 target speed, so the agent and the expert cannot drift apart. What the network does not predict
-comes from the agent's inputs: the measured ego speed, the navigation command, the target point
+comes from the agent's inputs: the measured ego speed, the navigation command, the route points
 and the speed limit of the current road (known to a driver from the map).
 """
 
@@ -28,7 +28,7 @@ from expert.cot import (
 )
 from sim.types import LightState, RoadOption
 
-DECISION_INPUTS = ("ego_speed_kmh", "command", "target_point", "speed_limit_kmh")
+DECISION_INPUTS = ("ego_speed_kmh", "command", "target_point", "near_point", "speed_limit_kmh")
 CLASS_NAMES = frozenset(h.name for h in COT_CLASS_HEADS)
 BINARY_NAMES = tuple(h.name for h in COT_CLASS_HEADS if h.classes == 2)
 CLASS_CUTS = {"ahead_decision.brake": ("ahead_decision", int(AheadDecision.BRAKE))}
@@ -46,7 +46,8 @@ def margin(logits: torch.Tensor, c: int) -> torch.Tensor:
 
 def make_cot(v: Mapping[str, Any]) -> CoT:
     """A CoT record from one sample's fields (the batch contract's names: scalars, waypoints
-    (10, 2), target_point (2,)), with final_decision and target_speed_kmh from `decide`."""
+    (10, 2), target_point and near_point (2,)), with final_decision and target_speed_kmh
+    from `decide`."""
     cot = CoT(
         light_hazard=bool(v["light_hazard"]), light_state=LightState(int(v["light_state"])),
         stop_sign_hazard=bool(v["stop_sign_hazard"]),
@@ -61,7 +62,8 @@ def make_cot(v: Mapping[str, Any]) -> CoT:
         ahead_speed_kmh=float(v["ahead_speed_kmh"]),
         ahead_rel_speed_kmh=float(v["ahead_rel_speed_kmh"]), ahead_ttc_s=float(v["ahead_ttc_s"]),
         waypoints=np.asarray(v["waypoints"], np.float64),
-        target_point=np.asarray(v["target_point"], np.float64))
+        target_point=np.asarray(v["target_point"], np.float64),
+        near_point=np.asarray(v["near_point"], np.float64))
     final, target_kmh = decide(cot)
     return replace(cot, final_decision=final, target_speed_kmh=target_kmh)
 

@@ -33,6 +33,7 @@ from agent.checkpoint import load_model, run_and_weights
 from agent.data import DATASET_INFO
 from agent.decision import final_decisions, predicted_cots, prior_thresholds
 from agent.light import crop, load_light, with_light_view
+from agent.model import MODEL_INPUTS
 from dataset.reader import decode_jpeg, reduced_flag
 from dataset.record import encode_jpeg
 from dataset.schema import VIEWS
@@ -325,10 +326,10 @@ class CheckpointDriver(CoTDriver):
         inputs = {"ego_speed_kmh": torch.tensor([kmh], dtype=torch.float32),
                   "command": torch.tensor([int(nav.command)]),
                   "target_point": torch.tensor(nav.target_point[None], dtype=torch.float32),
+                  "near_point": torch.tensor(nav.near_point[None], dtype=torch.float32),
                   "speed_limit_kmh": torch.tensor([limit_kmh], dtype=torch.float32)}
         with torch.inference_mode():
-            out = self.model(clip[None], inputs["ego_speed_kmh"], inputs["command"],
-                             inputs["target_point"])
+            out = self.model(clip[None], *(inputs[k] for k in MODEL_INPUTS[1:]))
         if self.mcfg.direct_decision:
             final, _ = final_decisions(out, inputs)
             self.target_kmh = direct_target_kmh(FinalDecision(int(final[0])), limit_kmh, kmh,

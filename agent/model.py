@@ -4,7 +4,7 @@ Six views x T frames -> a shared video backbone per view -> 1x1 conv to d_model 
 average pooling -> tokens + fixed 2D sinusoidal positions + a learnable embedding per view ->
 transformer encoder over the tokens of all views -> transformer decoder with learnable task
 queries -> one linear layer per head; a GRU rolls out the waypoints from the path token, the
-ego speed, the navigation command and the target point.
+ego speed, the navigation command and the route points (target and, optionally, near point).
 """
 
 from __future__ import annotations
@@ -36,31 +36,47 @@ def sinusoid_2d(h: int, w: int, dim: int, temperature: float = 10000.0) -> torch
 
 class WaypointGRU(nn.Module):
     """Auto-regressive waypoints: the hidden state starts from a linear map of (path token,
-    ego speed / 30 km/h, one-hot command, target point); each of `n` steps feeds the previous
-    waypoint and the target point to a GRU cell and adds the cell's linear output (m)."""
+    ego speed / 30 km/h, one-hot command, route points); each of `n` steps feeds the previous
+    waypoint and the route points to a GRU cell and adds the cell's linear output (m). The
+    route points are the target point, and the near point after it when `near_point`; their
+    input columns come last in both layers (so `widened` can add the near point's)."""
 
-    def __init__(self, d_model: int, hidden: int, n: int):
+    def __init__(self, d_model: int, hidden: int, n: int, near_point: bool = True):
         super().__init__()
-        self.n = n
-        self.init = nn.Linear(d_model + 1 + N_COMMANDS + 2, hidden)
-        self.cell = nn.GRUCell(4, hidden)
+        self.n, self.near_point = n, near_point
+        points = 4 if near_point else 2
+        self.init = nn.Linear(d_model + 1 + N_COMMANDS + points, hidden)
+        self.cell = nn.GRUCell(2 + points, hidden)
         self.out = nn.Linear(hidden, 2)
 
     def forward(self, token: torch.Tensor, ego_speed_kmh: torch.Tensor, command: torch.Tensor,
-                target_point: torch.Tensor) -> torch.Tensor:
-        """token (B, d), ego_speed_kmh (B,), command (B,) RoadOption ints, target_point (B, 2)
-        ego frame m -> waypoints (B, n, 2) ego frame m."""
+                target_point: torch.Tensor, near_point: torch.Tensor) -> torch.Tensor:
+        """token (B, d), ego_speed_kmh (B,), command (B,) RoadOption ints, target_point and
+        near_point (B, 2) ego frame m (near_point unused without `near_point`) -> waypoints
+        (B, n, 2) ego frame m."""
         onehot = F.one_hot(command.long().clamp(min=0), N_COMMANDS).to(token.dtype)
         speed = (ego_speed_kmh / SPEED_SCALE_KMH).unsqueeze(1).to(token.dtype)
-        tp = target_point.to(token.dtype)
-        h = self.init(torch.cat([token, speed, onehot, tp], dim=1))
-        wp = torch.zeros_like(tp)
+        points = (target_point, near_point) if self.near_point else (target_point,)
+        route = torch.cat(points, dim=1).to(token.dtype)
+        h = self.init(torch.cat([token, speed, onehot, route], dim=1))
+        wp = torch.zeros_like(route[:, :2])
         out = []
         for _ in range(self.n):
-            h = self.cell(torch.cat([wp, tp], dim=1), h)
+            h = self.cell(torch.cat([wp, route], dim=1), h)
             wp = wp + self.out(h)
             out.append(wp)
         return torch.stack(out, dim=1)
+
+    @staticmethod
+    def widened(state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+        """A state dict of a GRU without the near point as one with it (`prefix`: the GRU's
+        key prefix, e.g. "gru."): the near point's input columns are zero, so the GRU computes
+        what the source does until training uses them."""
+        out = dict(state)
+        for key in (f"{prefix}init.weight", f"{prefix}cell.weight_ih"):
+            w = state[key]
+            out[key] = torch.cat([w, w.new_zeros(w.shape[0], 2)], dim=1)
+        return out
 
 
 class DriveCoTAgent(nn.Module):
@@ -92,7 +108,7 @@ class DriveCoTAgent(nn.Module):
                                         for h in regression_heads(cfg)})
         self.scales = {h.name: h.scale for h in regression_heads(cfg)}
         self.head_group = {h.name: h.group for h in (*class_heads(cfg), *regression_heads(cfg))}
-        self.gru = WaypointGRU(d, cfg.gru_hidden, cfg.n_waypoints)
+        self.gru = WaypointGRU(d, cfg.gru_hidden, cfg.n_waypoints, cfg.near_point)
 
     def frame_features(self, frames: torch.Tensor) -> torch.Tensor:
         """A frozen-trunk backbone's features of single frames: uint8 (N, 3, H, W) ->
@@ -122,10 +138,10 @@ class DriveCoTAgent(nn.Module):
         return (z + self.pos + self.view_embed).flatten(1, 2)
 
     def forward(self, images: torch.Tensor, ego_speed_kmh: torch.Tensor, command: torch.Tensor,
-                target_point: torch.Tensor) -> dict[str, torch.Tensor]:
+                target_point: torch.Tensor, near_point: torch.Tensor) -> dict[str, torch.Tensor]:
         """images uint8 (B, V, T, 3, H, W) or trunk features (`tokens`); ego_speed_kmh (B,);
-        command (B,) RoadOption ints; target_point (B, 2) ego frame m. Returns the outputs
-        listed in the class docstring."""
+        command (B,) RoadOption ints; target_point, near_point (B, 2) ego frame m (the route
+        points of `expert.navigation`). Returns the outputs listed in the class docstring."""
         memory = self.encoder(self.tokens(images))
         q = self.decoder(self.queries.expand(memory.shape[0], -1, -1), memory)
         group = dict(zip(self.groups, q.split(list(self.groups.values()), dim=1), strict=True))
@@ -133,11 +149,12 @@ class DriveCoTAgent(nn.Module):
         out = {name: head(flat[self.head_group[name]]) for name, head in self.class_heads.items()}
         out |= {name: head(flat[self.head_group[name]]).squeeze(1) * self.scales[name]
                 for name, head in self.reg_heads.items()}
-        out["waypoints"] = self.gru(flat[PATH_GROUP], ego_speed_kmh, command, target_point)
+        out["waypoints"] = self.gru(flat[PATH_GROUP], ego_speed_kmh, command, target_point,
+                                     near_point)
         return out
 
 
-MODEL_INPUTS = ("images", "ego_speed_kmh", "command", "target_point")
+MODEL_INPUTS = ("images", "ego_speed_kmh", "command", "target_point", "near_point")
 
 
 def model_inputs(batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:

@@ -34,7 +34,12 @@ from agent.backbones import TrunkPass
 from agent.config import get_config
 from agent.decision import final_decisions
 from agent.light import LightConfig, LightNet, with_light_view
-from agent.model import DriveCoTAgent, count_parameters
+from agent.model import MODEL_INPUTS, DriveCoTAgent, count_parameters
+
+INPUTS = {"ego_speed_kmh": torch.tensor([40.0]), "command": torch.tensor([4]),
+          "target_point": torch.tensor([[30.0, 0.0]]), "near_point": torch.tensor([[5.0, 0.0]]),
+          "speed_limit_kmh": torch.tensor([50.0])}
+"""The non-image inputs of one driving step."""
 
 
 def fps(name: str, steps: int) -> tuple[float, int]:
@@ -43,14 +48,12 @@ def fps(name: str, steps: int) -> tuple[float, int]:
     model = DriveCoTAgent(cfg).eval()
     images = torch.randint(0, 256, (1, cfg.n_views, cfg.n_frames, 3, *cfg.image_hw),
                            dtype=torch.uint8)
-    inputs = {"ego_speed_kmh": torch.tensor([40.0]), "command": torch.tensor([4]),
-              "target_point": torch.tensor([[30.0, 0.0]]), "speed_limit_kmh": torch.tensor([50.0])}
+    inputs = INPUTS
     times = []
     with torch.inference_mode():
         for i in range(steps + 2):  # two warm-up steps
             t0 = time.perf_counter()
-            out = model(images, inputs["ego_speed_kmh"], inputs["command"],
-                        inputs["target_point"])
+            out = model(images, *(inputs[k] for k in MODEL_INPUTS[1:]))
             final_decisions(out, inputs)
             if i >= 2:
                 times.append(time.perf_counter() - t0)
@@ -65,8 +68,7 @@ def fps_frozen(name: str, steps: int, light: bool = False) -> tuple[float, int]:
     view = LightNet().eval() if light else None
     crop = torch.randint(0, 256, (1, 3, LightConfig().top_rows, 448), dtype=torch.uint8)
     frame = torch.randint(0, 256, (cfg.n_views, 3, *cfg.image_hw), dtype=torch.uint8)
-    inputs = {"ego_speed_kmh": torch.tensor([40.0]), "command": torch.tensor([4]),
-              "target_point": torch.tensor([[30.0, 0.0]]), "speed_limit_kmh": torch.tensor([50.0])}
+    inputs = INPUTS
     times = []
     with torch.inference_mode():
         old = model.frame_features(frame)
@@ -74,7 +76,7 @@ def fps_frozen(name: str, steps: int, light: bool = False) -> tuple[float, int]:
             t0 = time.perf_counter()
             new = model.frame_features(frame)
             clip = torch.stack([old] * (cfg.n_frames - 1) + [new], dim=1)[None]
-            out = model(clip, inputs["ego_speed_kmh"], inputs["command"], inputs["target_point"])
+            out = model(clip, *(inputs[k] for k in MODEL_INPUTS[1:]))
             thresholds = None
             if view is not None:
                 out, thresholds = with_light_view(out, None, view(crop),

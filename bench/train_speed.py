@@ -38,6 +38,7 @@ def batch(cfg, b: int, features: bool, rng: torch.Generator) -> dict[str, torch.
     out["ego_speed_kmh"] = torch.rand(b, generator=rng) * 50.0
     out["command"] = torch.randint(1, 7, (b,), generator=rng)
     out["target_point"] = torch.rand(b, 2, generator=rng) * 30.0
+    out["near_point"] = torch.rand(b, 2, generator=rng) * 5.0
     v, t = cfg.n_views, cfg.n_frames
     if features:
         h, w = (-(-cfg.image_hw[0] // 32), -(-cfg.image_hw[1] // 32))

@@ -13,7 +13,7 @@ An item (`ds[i]`):
   "lidar" float32 (N, 4) of the current frame when `lidar=True`;
   int64 scalars: every CoT classification field (flags as 0/1), "index", "episode_index",
   "frame_index"; float32 scalars: every CoT number (inf kept as inf), "timestamp";
-  float32 "waypoints" (10, 2) and "target_point" (2,) m in the ego frame.
+  float32 "waypoints" (10, 2), "target_point" and "near_point" (2,) m in the ego frame.
 
 A batch of B items: the same keys with a batch dim in front ("lidar": a list of B tensors).
 For speed pass `collate_fn=ClipDataset.collate` to the DataLoader:
@@ -41,12 +41,12 @@ import pyarrow.parquet as pq
 import torch
 from torch.utils.data import Dataset, default_collate, get_worker_info
 
-from dataset.schema import ENUMS, FLAGS, NUMBERS
+from dataset.schema import ENUMS, FLAGS, NUMBERS, POINTS
 from dataset.shards import INFO, MANIFEST, sha256
 from dataset.shm_batch import ClipBatch, SharedBatch, SlotPool
 
 LABELS: tuple[str, ...] = ("index", "episode_index", "frame_index", "timestamp", *FLAGS,
-                           *ENUMS, *NUMBERS, "waypoints", "target_point")
+                           *ENUMS, *NUMBERS, "waypoints", *POINTS)
 _REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
             8: cv2.IMREAD_REDUCED_COLOR_8}
 
@@ -190,7 +190,7 @@ class ClipDataset(Dataset):
         if name == "waypoints":
             return np.asarray(col.combine_chunks().flatten().flatten(), np.float32
                               ).reshape(-1, 10, 2)
-        if name == "target_point":
+        if name in POINTS:
             return np.asarray(col.combine_chunks().flatten(), np.float32).reshape(-1, 2)
         arr = col.to_numpy()
         if name in NUMBERS or name == "timestamp":

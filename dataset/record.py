@@ -14,7 +14,7 @@ import numpy as np
 import pyarrow as pa
 
 from dataset.config import GenerateConfig
-from dataset.schema import ENUMS, FLAGS, NUMBERS, SAMPLE_HZ, TEXT, row_schema
+from dataset.schema import ENUMS, FLAGS, NUMBERS, POINTS, SAMPLE_HZ, TEXT, row_schema
 from dataset.text import annotate
 from expert.cot import CoT
 from sim.sensors.suite import SensorSuite
@@ -110,6 +110,7 @@ class SampleRecorder:
                    collision_actor_id=int(cot.collision_actor_id),
                    waypoints=np.asarray(cot.waypoints, np.float32).reshape(10, 2),
                    target_point=np.asarray(cot.target_point, np.float32).reshape(2),
+                   near_point=np.asarray(cot.near_point, np.float32).reshape(2),
                    perception_kind=np.asarray(cot.perception_kind, np.int8),
                    perception_position=cot.perception_position,
                    perception_size=cot.perception_size,
@@ -140,7 +141,7 @@ class SampleRecorder:
                 flat = pa.array(np.asarray(vals, np.float32).reshape(-1), pa.float32())
                 cols[f.name] = pa.FixedSizeListArray.from_arrays(
                     pa.FixedSizeListArray.from_arrays(flat, 2), 10)
-            elif f.name == "target_point":
+            elif f.name in POINTS:
                 flat = pa.array(np.asarray(vals, np.float32).reshape(-1), pa.float32())
                 cols[f.name] = pa.FixedSizeListArray.from_arrays(flat, 2)
             elif f.name in TEXT or pa.types.is_binary(f.type):

@@ -16,8 +16,8 @@ Columns (P: perceived actors in that row, N: LiDAR returns in that row):
               at this sample; always true when the driver is the expert)
   CoT         every field of `expert.cot.CoT` (enums as i8 with names in the features, flags
               as bool, numbers f32 in their units, inf kept where the CoT has it),
-              waypoints fixed_size_list (10, 2) f32 m and target_point (2,) f32 m in the ego
-              frame (x forward, y right)
+              waypoints fixed_size_list (10, 2) f32 m, target_point and near_point (2,) f32 m
+              in the ego frame (x forward, y right)
   text        text_light, text_stop_sign, text_collision, text_junction, text_ahead,
               text_decision: one sentence each (`dataset.text`)
   perception  perception_kind list<i8> (P,), perception_position (P, 2) f32 m,
@@ -34,7 +34,7 @@ import pyarrow as pa
 from expert.cot import AheadDecision, CollisionActor, FinalDecision, PathClass
 from sim.types import ActorKind, LightState, RoadOption
 
-SCHEMA_VERSION = "drivecot.dataset/1"
+SCHEMA_VERSION = "drivecot.dataset/2"  # 2: near_point
 SAMPLE_HZ = 2.0
 VIEWS: tuple[str, ...] = ("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT",
                           "CAM_BACK", "CAM_BACK_RIGHT")
@@ -48,6 +48,8 @@ FLAGS: tuple[str, ...] = ("light_hazard", "stop_sign_hazard", "collision_hazard"
 NUMBERS: tuple[str, ...] = ("junction_distance_m", "ego_speed_kmh", "speed_limit_kmh",
                             "target_speed_kmh", "ahead_distance_m", "ahead_speed_kmh",
                             "ahead_rel_speed_kmh", "ahead_ttc_s")
+POINTS: tuple[str, ...] = ("target_point", "near_point")
+"""The route points of a row, (2,) m in the ego frame each."""
 TEXT: tuple[str, ...] = ("text_light", "text_stop_sign", "text_collision", "text_junction",
                          "text_ahead", "text_decision")
 CLASS_FIELDS: tuple[str, ...] = FLAGS + tuple(ENUMS)
@@ -77,7 +79,8 @@ def row_schema(cameras: Sequence[str] = VIEWS, lidar: bool = True) -> pa.Schema:
     fields += [pa.field(n, pa.int8()) for n in ENUMS]
     fields.append(pa.field("collision_actor_id", pa.int64()))
     fields += [pa.field(n, _F32) for n in NUMBERS]
-    fields += [pa.field("waypoints", pa.list_(_vec(2), 10)), pa.field("target_point", _vec(2))]
+    fields += [pa.field("waypoints", pa.list_(_vec(2), 10))]
+    fields += [pa.field(n, _vec(2)) for n in POINTS]
     fields += [pa.field(n, pa.string()) for n in TEXT]
     fields += [pa.field("perception_kind", pa.list_(pa.int8())),
                pa.field("perception_position", pa.list_(_vec(2))),
@@ -121,5 +124,5 @@ def cameras_of(schema: pa.Schema) -> list[str]:
     return [f.name for f in schema if pa.types.is_binary(f.type)]
 
 
-__all__ = ["CLASS_FIELDS", "ENUMS", "FLAGS", "NUMBERS", "SAMPLE_HZ", "SCHEMA_VERSION", "TEXT",
-           "VIEWS", "cameras_of", "features", "row_schema"]
+__all__ = ["CLASS_FIELDS", "ENUMS", "FLAGS", "NUMBERS", "POINTS", "SAMPLE_HZ", "SCHEMA_VERSION",
+           "TEXT", "VIEWS", "cameras_of", "features", "row_schema"]

@@ -112,6 +112,9 @@ class ExpertConfig:
     wpt_gain_s: float = 0.5
     wpt_offset_m: float = 2.0
     target_point_m: float = 30.0  # ours: the target point lies this far along the route
+    # ours: a second, near route point, which tells a bend (the near point on the ego's line)
+    # from a route beside the ego (a parking spot's exit: the near point off to the side)
+    near_point_m: float = 5.0
     # ours: the route is followed from this far before its first point (a straight lead-in,
     # expert.route_view.with_lead_in), so that an ego parked behind the start merges onto the
     # lane beside it; below the RouteView search window (40 points) so a normal start is found

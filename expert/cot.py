@@ -70,7 +70,8 @@ class CoT:
     the next junction entry; 0 inside one, inf when none is near), ahead_exists,
     ahead_decision, final_decision, path_class.
     Numbers: speeds in km/h, distances m, ahead_ttc_s s (inf when not closing in),
-    waypoints (10, 2) and target_point (2,) in the ego frame.
+    waypoints (10, 2), target_point (2,) and near_point (2,) (route points `target_point_m`
+    and `near_point_m` ahead) in the ego frame.
     Perception: every other actor within range: perception_kind (P,) ActorKind, position
     (P, 2), size (P, 3) length / width / height, yaw (P,) rad relative to the ego, speed (P,) m/s.
     """
@@ -97,6 +98,7 @@ class CoT:
     ahead_ttc_s: float
     waypoints: np.ndarray
     target_point: np.ndarray
+    near_point: np.ndarray
     perception_kind: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     perception_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     perception_size: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))

@@ -2,7 +2,7 @@
 and the agent's closed-loop driver (its model inputs), so that the two cannot drift apart:
 the ego's lane (the route's lane where the ego is on none), that lane's speed limit, whether
 the ego is inside a junction, the distance to the next junction entry and the command there,
-and the target point.
+and the target point, with a near route point.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ class Navigation:
     """lane: lane id; speed_limit_kmh: its limit (km/h, as the CoT labels it); junction: the
     ego is inside one; junction_distance_m: from the ego's front to the next junction entry
     (0 inside one, inf beyond the command lookahead); command: the RoadOption there (else the
-    current one); target_point: (2,) m in the ego frame, `target_point_m` along the route."""
+    current one); target_point: (2,) m in the ego frame, `target_point_m` along the route;
+    near_point: (2,) m in the ego frame, `near_point_m` along it."""
 
     lane: int
     speed_limit_kmh: float
@@ -29,6 +30,7 @@ class Navigation:
     junction_distance_m: float
     command: RoadOption
     target_point: np.ndarray
+    near_point: np.ndarray
 
 
 def current_lane(world, view: RouteView) -> int:
@@ -46,7 +48,8 @@ def navigation(world, view: RouteView, in_junction: np.ndarray, cfg: ExpertConfi
     junction_m, command = next_junction(view, in_junction, cfg.command_lookahead_m,
                                         half_len_m, inside)
     return Navigation(lane, float(lanes.speed_limit[lane]) * 3.6, inside, junction_m, command,
-                      target_point(view, e.xy, e.heading, cfg.target_point_m))
+                      target_point(view, e.xy, e.heading, cfg.target_point_m),
+                      target_point(view, e.xy, e.heading, cfg.near_point_m))
 
 
 __all__ = ["Navigation", "current_lane", "navigation"]

@@ -143,7 +143,8 @@ class Expert:
             ahead_speed_kmh=ahead.speed_mps * 3.6 if ahead else 0.0,
             ahead_rel_speed_kmh=-ahead.closing_mps * 3.6 if ahead else 0.0,
             ahead_ttc_s=ahead.ttc_s if ahead else math.inf,
-            waypoints=plan[0], target_point=nav.target_point, **self._perception(table))
+            waypoints=plan[0], target_point=nav.target_point, near_point=nav.near_point,
+            **self._perception(table))
         # collision forecast with the speed the ego would drive without hazards
         _, free_kmh = decide(replace(cot, light_hazard=False, stop_sign_hazard=False), cfg)
         hit = self._forecast(world, table, accel, yaw_rate, free_kmh)

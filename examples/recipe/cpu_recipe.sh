@@ -59,6 +59,29 @@ drivecot-train-light --data "$OUT/data/standing" "$OUT/data/moving" "$OUT/dagger
     "$OUT/dagger/round2/data" "$OUT/data/parking" "$OUT/data/parking_on_policy" \
     --out "$OUT/runs/parking" --epochs 6
 
-# 6. Closed loop on the built-in eval set over 3 world seeds.
-drivecot-eval --agent "ckpt:$OUT/runs/parking/best.pt" --routes eval --repetitions 3 \
+# 6. Round 4, the near route point: step 5's weights widened to take the route point 5 m
+#    ahead (`--set near_point=true`: the GRU's new input columns start at zero), fine-tuned
+#    3 epochs on fresh data recorded with it: the expert from parking spots and on standing /
+#    moving starts, step 5's agent with the expert in shadow on train and parking-exit routes.
+drivecot-routes generate --n 60 --seed 403 --split train --types ParkingExit --out "$OUT/pe403.xml"
+drivecot-routes generate --n 60 --seed 404 --split train --types ParkingExit --out "$OUT/pe404.xml"
+for seed in 205 206 207; do
+  drivecot-routes generate --n 40 --seed $seed --split train --out "$OUT/train$seed.xml"
+done
+R4="$OUT/data/r4"
+drivecot-generate --routes "$OUT/pe403.xml" --out "$R4/pe" --workers 2 --config "$HERE/standing_starts.json"
+drivecot-generate --routes "$OUT/pe404.xml" --out "$R4/pe_onpol" --workers 2 \
+    --config "$HERE/on_policy.json" --driver "ckpt:$OUT/runs/parking/best.pt" --beta 0.2 --round 4 --seed 7
+drivecot-generate --routes "$OUT/train206.xml" --out "$R4/standing" --workers 2 \
+    --config "$HERE/standing_starts.json"
+drivecot-generate --routes "$OUT/train207.xml" --out "$R4/moving" --workers 2 \
+    --config "$HERE/moving_starts.json"
+drivecot-generate --routes "$OUT/train205.xml" --out "$R4/onpol" --workers 2 \
+    --config "$HERE/on_policy.json" --driver "ckpt:$OUT/runs/parking/best.pt" --beta 0.15 --round 4 --seed 8
+drivecot-train --data "$R4/onpol" "$R4/pe_onpol" "$R4/standing" "$R4/moving" "$R4/pe" \
+    --config "$OUT/runs/parking/config.json" --set near_point=true --init "$OUT/runs/parking/best.pt" \
+    --out "$OUT/runs/round4" --epochs 3 --batch-size 32 --lr 1e-4 --workers 0
+
+# 7. Closed loop on the built-in eval set over 3 world seeds.
+drivecot-eval --agent "ckpt:$OUT/runs/round4/best.pt" --routes eval --repetitions 3 \
     --workers 2 --out "$OUT/eval_x3"

@@ -43,6 +43,7 @@ def synthetic_item(rng: np.random.Generator, hw: tuple[int, int] = HW, **labels)
         v["collision_actor"] = 0
     v["ahead_rel_speed_kmh"] = v["ahead_speed_kmh"] - v["ego_speed_kmh"] if ahead else 0.0
     v["ahead_ttc_s"] = math.inf
+    v.setdefault("near_point", v["target_point"] * (5.0 / 30.0))
     v.setdefault("final_decision", 0)
     cot = make_cot(v)
     item = {k: torch.tensor(x, dtype=torch.float32 if isinstance(x, float | np.ndarray)

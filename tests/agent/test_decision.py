@@ -29,6 +29,7 @@ def _outputs(b: int = 1, **classes: int) -> dict[str, torch.Tensor]:
 def _inputs(b: int = 1, command: RoadOption = RoadOption.LANEFOLLOW, ego_kmh: float = 40.0):
     return {"ego_speed_kmh": torch.full((b,), ego_kmh), "command": torch.full((b,), int(command)),
             "target_point": torch.tensor([[30.0, 0.0]] * b),
+            "near_point": torch.tensor([[5.0, 0.0]] * b),
             "speed_limit_kmh": torch.full((b,), 50.0)}
 
 
@@ -104,7 +105,7 @@ def test_make_cot_decides_from_labels():
                 ahead_exists=0, ahead_decision=0, path_class=0, ego_speed_kmh=20.0,
                 speed_limit_kmh=30.0, ahead_distance_m=math.inf, ahead_speed_kmh=0.0,
                 ahead_rel_speed_kmh=0.0, ahead_ttc_s=math.inf, waypoints=np.zeros((10, 2)),
-                target_point=np.array([30.0, 0.0]))
+                target_point=np.array([30.0, 0.0]), near_point=np.array([5.0, 0.0]))
     assert make_cot(base).final_decision == FinalDecision.BRAKE
     assert make_cot(base | {"stop_sign_hazard": 0}).target_speed_kmh == 30.0
 

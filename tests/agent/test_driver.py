@@ -141,7 +141,8 @@ def _cot(**fields):
                          ahead_decision=0, path_class=0, ego_speed_kmh=0.0,
                          speed_limit_kmh=30.0, ahead_distance_m=math.inf,
                          ahead_speed_kmh=0.0, ahead_rel_speed_kmh=0.0, ahead_ttc_s=math.inf,
-                         waypoints=np.zeros((10, 2)), target_point=np.array([30.0, 0.0])))
+                         waypoints=np.zeros((10, 2)), target_point=np.array([30.0, 0.0]),
+                         near_point=np.array([5.0, 0.0])))
     cot = replace(base, **fields)
     final, target = decide(cot)
     return replace(cot, final_decision=final, target_speed_kmh=target)

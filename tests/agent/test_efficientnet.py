@@ -77,7 +77,8 @@ def test_features_and_images_give_the_same_outputs():
     cfg = get_config("cpu-effnet", pretrained=False, trainable_blocks=1)
     model = DriveCoTAgent(cfg).eval()
     images = torch.randint(0, 256, (2, 3, 3, 3, 128, 224), dtype=torch.uint8)
-    inputs = (torch.tensor([0.0, 30.0]), torch.tensor([4, 1]), torch.zeros(2, 2))
+    inputs = (torch.tensor([0.0, 30.0]), torch.tensor([4, 1]), torch.zeros(2, 2),
+              torch.zeros(2, 2))
     with torch.inference_mode():
         feats = model.frame_features(images.flatten(0, 2))
         assert feats.shape == (18, 192, 4, 7)  # the cache sits before the trainable block
@@ -101,7 +102,7 @@ def test_multiscale_features_fold_the_stride_16_block_in():
     assert torch.allclose(f[:, :448], F.pixel_unshuffle(fine, 2), atol=1e-3)
     clip = f[0].expand(1, 3, 3, *f.shape[1:])  # (B, V, T, C, h, w): one frame everywhere
     with torch.inference_mode():
-        out = model(clip, torch.zeros(1), torch.tensor([4]), torch.zeros(1, 2))
+        out = model(clip, torch.zeros(1), torch.tensor([4]), torch.zeros(1, 2), torch.zeros(1, 2))
     assert out["waypoints"].shape == (1, 10, 2)
     with pytest.raises(ValueError, match="multiscale features need a frozen trunk"):
         DriveCoTAgent(get_config("cpu-effnet", pretrained=False, multiscale=True,
@@ -120,7 +121,8 @@ def test_a_multiscale_model_starts_from_a_single_scale_run_computing_the_same():
     frames = torch.randint(0, 256, (3, 3, 128, 224), dtype=torch.uint8)  # 3 views, 1 frame
     with torch.inference_mode():
         fc, fw = coarse.frame_features(frames), wide.frame_features(frames)
-        args = (torch.full((1,), 20.0), torch.tensor([4]), torch.tensor([[30.0, 1.0]]))
+        args = (torch.full((1,), 20.0), torch.tensor([4]), torch.tensor([[30.0, 1.0]]),
+                torch.tensor([[5.0, -2.0]]))
         oc = coarse(torch.stack([fc] * 3, dim=1)[None], *args)
         ow = wide(torch.stack([fw] * 3, dim=1)[None], *args)
     for k in oc:

@@ -88,3 +88,44 @@ def test_video_swin_t_backbone_and_local_weights(tmp_path):
     with torch.inference_mode():
         f = net(torch.rand(1, 3, 3, 64, 96))
     assert f.shape == (1, 768, 2, 3)
+
+
+def test_the_near_point_steers_the_waypoints_and_a_run_without_it_widens_exactly():
+    """With `near_point` the waypoints depend on the near route point; a model with it starts
+    from one without (agent.checkpoint.init_state, drivecot-train --init) computing the same."""
+    from agent.checkpoint import init_state
+
+    torch.manual_seed(0)
+    batch = _batch(2)
+    narrow = DriveCoTAgent(tiny_config(near_point=False)).eval()
+    wide = DriveCoTAgent(tiny_config()).eval()
+    with pytest.raises(RuntimeError, match="size mismatch"):
+        wide.load_state_dict(narrow.state_dict())
+    wide.load_state_dict(init_state(wide, narrow))
+    moved = batch | {"near_point": batch["near_point"] + torch.tensor([0.0, 3.0])}
+    with torch.inference_mode():
+        a, b = narrow(*model_inputs(batch)), wide(*model_inputs(moved))
+        assert torch.equal(a["waypoints"], narrow(*model_inputs(moved))["waypoints"])
+        for k in a:
+            assert torch.allclose(a[k], b[k], atol=1e-6), k
+        fresh = DriveCoTAgent(tiny_config()).eval()
+        assert not torch.allclose(fresh(*model_inputs(batch))["waypoints"],
+                                  fresh(*model_inputs(moved))["waypoints"])
+
+
+def test_a_run_saved_before_the_near_point_loads_without_it(tmp_path):
+    """save_model writes every AgentConfig field, so a run's config.json without
+    "near_point" is from before the field: it loads (strictly) as a model without it."""
+    import json
+
+    from agent.checkpoint import CONFIG_FILE, load_model, save_model
+
+    old = DriveCoTAgent(tiny_config(near_point=False))
+    save_model(tmp_path, old, old.cfg)
+    values = json.loads((tmp_path / CONFIG_FILE).read_text())
+    del values["near_point"]
+    (tmp_path / CONFIG_FILE).write_text(json.dumps(values))
+    assert load_model(tmp_path).cfg.near_point is False
+    new = DriveCoTAgent(tiny_config())
+    save_model(tmp_path / "new", new, new.cfg)
+    assert load_model(tmp_path / "new").cfg.near_point is True

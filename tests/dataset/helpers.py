@@ -48,7 +48,8 @@ def make_cot(**kw) -> CoT:
             final_decision=FinalDecision.SPEED_LIMIT, path_class=PathClass.STRAIGHT,
             ego_speed_kmh=40.0, speed_limit_kmh=50.0, target_speed_kmh=0.0,
             ahead_distance_m=math.inf, ahead_speed_kmh=0.0, ahead_rel_speed_kmh=0.0,
-            ahead_ttc_s=math.inf, waypoints=np.zeros((10, 2)), target_point=np.zeros(2))
+            ahead_ttc_s=math.inf, waypoints=np.zeros((10, 2)), target_point=np.zeros(2),
+            near_point=np.zeros(2))
     c = replace(c, **kw)
     final, target = decide(c)
     return replace(c, final_decision=final, target_speed_kmh=target)
@@ -69,6 +70,7 @@ def random_cot(rng: np.random.Generator) -> CoT:
         ahead_distance_m=float(rng.uniform(2, 50)) if ahead else math.inf,
         ahead_speed_kmh=float(rng.uniform(0, 60)) if ahead else 0.0,
         waypoints=rng.normal(size=(10, 2)), target_point=rng.normal(size=2),
+        near_point=rng.normal(size=2),
         perception_kind=rng.integers(0, 3, p), perception_position=rng.normal(size=(p, 2)),
         perception_size=rng.uniform(1, 4, (p, 3)), perception_yaw=rng.normal(size=p),
         perception_speed=rng.uniform(0, 10, p))
@@ -87,7 +89,8 @@ def cot_row(cot: CoT, rng: np.random.Generator) -> dict:
     row |= {n: int(getattr(cot, n)) for n in schema.ENUMS}
     row |= {n: float(getattr(cot, n)) for n in schema.NUMBERS}
     row |= {"collision_actor_id": cot.collision_actor_id, "waypoints": cot.waypoints.tolist(),
-            "target_point": cot.target_point.tolist(), **annotate(cot, rng)}
+            "target_point": cot.target_point.tolist(), "near_point": cot.near_point.tolist(),
+            **annotate(cot, rng)}
     row |= {f"perception_{n}": getattr(cot, f"perception_{n}").tolist()
             for n in ("kind", "position", "size", "yaw", "speed")}
     return row

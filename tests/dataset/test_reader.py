@@ -40,7 +40,8 @@ def test_item_matches_the_shard_row(tiny):
     assert item["light_hazard"].item() == int(row["light_hazard"])
     assert item["ego_speed_kmh"].item() == pytest.approx(row["ego_speed_kmh"])
     assert np.allclose(item["waypoints"].numpy(), np.array(row["waypoints"]))
-    assert np.allclose(item["target_point"].numpy(), np.array(row["target_point"]))
+    for name in ("target_point", "near_point"):
+        assert np.allclose(item[name].numpy(), np.array(row[name]))
     current = decode_jpeg(row["CAM_BACK"])
     assert torch.equal(item["images"][1, -1], torch.from_numpy(current))
 

@@ -33,7 +33,7 @@ def base_cot(**kw) -> CoT:
             path_class=PathClass.STRAIGHT, ego_speed_kmh=40.0, speed_limit_kmh=LIMIT,
             target_speed_kmh=0.0, ahead_distance_m=math.inf, ahead_speed_kmh=0.0,
             ahead_rel_speed_kmh=0.0, ahead_ttc_s=math.inf, waypoints=np.zeros((10, 2)),
-            target_point=np.zeros(2))
+            target_point=np.zeros(2), near_point=np.zeros(2))
     return replace(c, **kw)
 
 

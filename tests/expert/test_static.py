@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from expert.config import ExpertConfig
-from expert.cot import CollisionActor
+from expert.cot import CollisionActor, CoT
 from expert.policy import Expert
 from expert.route_view import RouteView
 from sim.collisions import static_id
@@ -78,13 +78,18 @@ def test_ego_behind_the_route_start_merges_onto_its_lane() -> None:
     keep = np.hypot(*(p.center - parked).T) > 30.0
     clear = replace(w.map, props=Props(p.kind[keep], p.center[keep], p.size[keep], p.yaw[keep]))
 
-    def offsets(config: ExpertConfig) -> list[float]:
+    def offsets(config: ExpertConfig) -> tuple[list[float], CoT]:
         w.reset(0, parked, h)
         tr = drive(w, Expert(clear, route, config), 80)
         # lateral offset (m) from the lane line once the ego has driven 12 m
         done = [np.dot(xy - parked, fwd) for xy in tr.xy]
         return [abs(float(np.dot(xy - start, right))) for xy, d in zip(tr.xy, done, strict=True)
-                if d > 12.0]
+                if d > 12.0], tr.cots[0]
 
-    assert offsets(ExpertConfig())[0] < 0.5
-    assert offsets(ExpertConfig(lead_in_m=0.0))[0] > 1.0  # aiming at the route's first point
+    merged, first = offsets(ExpertConfig())
+    assert merged[0] < 0.5
+    assert offsets(ExpertConfig(lead_in_m=0.0))[0][0] > 1.0  # aiming at the route's first point
+    # the near route point says "the lane is 3 m to the side" where the far one barely does
+    assert first.near_point[0] == pytest.approx(5.0, abs=0.5)
+    assert abs(first.near_point[1]) == pytest.approx(3.0, abs=0.3)
+    assert abs(first.target_point[1] / first.target_point[0]) < 0.15
