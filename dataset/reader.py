@@ -41,7 +41,7 @@ import pyarrow.parquet as pq
 import torch
 from torch.utils.data import Dataset, default_collate, get_worker_info
 
-from dataset.schema import ENUMS, FLAGS, NUMBERS, POINTS
+from dataset.schema import ENUMS, FLAGS, NUMBERS, POINTS, SCHEMA_VERSION
 from dataset.shards import INFO, MANIFEST, sha256
 from dataset.shm_batch import ClipBatch, SharedBatch, SlotPool
 
@@ -102,6 +102,11 @@ class ClipDataset(Dataset):
             if not p.exists():
                 raise FileNotFoundError(f"{p}: not a complete dataset (run drivecot-generate)")
         self.info = json.loads(info_path.read_text())
+        version = self.info.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise ValueError(f"{info_path}: schema_version {version!r} is not this reader's "
+                             f"{SCHEMA_VERSION!r} (2 added near_point): record the dataset "
+                             f"again with drivecot-generate")
         manifest = json.loads(manifest_path.read_text())
         known = list(self.info["cameras"])
         self.cameras = tuple(cameras or known)

@@ -137,3 +137,14 @@ def test_flipped_bytes_in_a_shard_fail_on_read_naming_it(tiny, tmp_path):
         ds = ClipDataset(root, "train", lidar=True, verify=False)
         for i in range(len(ds)):
             ds[i]
+
+
+def test_a_dataset_of_another_schema_version_is_refused_naming_it(tiny, tmp_path):
+    """A dataset recorded before near_point (schema 1) would fail deep in pyarrow on the
+    missing column; it is refused at construction, naming the file, field and value."""
+    root, _ = _copy(tiny[0], tmp_path)
+    info = root / "meta/info.json"
+    info.write_text(json.dumps(json.loads(info.read_text()) | {"schema_version":
+                                                               "drivecot.dataset/1"}))
+    with pytest.raises(ValueError, match=f"{info}: schema_version 'drivecot.dataset/1'"):
+        ClipDataset(root, "train")
