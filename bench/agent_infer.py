@@ -48,13 +48,12 @@ def fps(name: str, steps: int) -> tuple[float, int]:
     model = DriveCoTAgent(cfg).eval()
     images = torch.randint(0, 256, (1, cfg.n_views, cfg.n_frames, 3, *cfg.image_hw),
                            dtype=torch.uint8)
-    inputs = INPUTS
     times = []
     with torch.inference_mode():
         for i in range(steps + 2):  # two warm-up steps
             t0 = time.perf_counter()
-            out = model(images, *(inputs[k] for k in MODEL_INPUTS[1:]))
-            final_decisions(out, inputs)
+            out = model(images, *(INPUTS[k] for k in MODEL_INPUTS[1:]))
+            final_decisions(out, INPUTS)
             if i >= 2:
                 times.append(time.perf_counter() - t0)
     return 1.0 / float(np.median(times)), count_parameters(model)
@@ -68,7 +67,6 @@ def fps_frozen(name: str, steps: int, light: bool = False) -> tuple[float, int]:
     view = LightNet().eval() if light else None
     crop = torch.randint(0, 256, (1, 3, LightConfig().top_rows, 448), dtype=torch.uint8)
     frame = torch.randint(0, 256, (cfg.n_views, 3, *cfg.image_hw), dtype=torch.uint8)
-    inputs = INPUTS
     times = []
     with torch.inference_mode():
         old = model.frame_features(frame)
@@ -76,12 +74,12 @@ def fps_frozen(name: str, steps: int, light: bool = False) -> tuple[float, int]:
             t0 = time.perf_counter()
             new = model.frame_features(frame)
             clip = torch.stack([old] * (cfg.n_frames - 1) + [new], dim=1)[None]
-            out = model(clip, *(inputs[k] for k in MODEL_INPUTS[1:]))
+            out = model(clip, *(INPUTS[k] for k in MODEL_INPUTS[1:]))
             thresholds = None
             if view is not None:
                 out, thresholds = with_light_view(out, None, view(crop),
                                                   0.0)
-            final_decisions(out, inputs, thresholds)
+            final_decisions(out, INPUTS, thresholds)
             if i >= 2:
                 times.append(time.perf_counter() - t0)
     extra = count_parameters(view) if view is not None else 0

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from expert.config import ExpertConfig
-from expert.route_view import RouteView, next_junction, target_point
+from expert.route_view import RouteView, next_junction, route_points
 from sim.types import RoadOption
 
 
@@ -47,9 +47,9 @@ def navigation(world, view: RouteView, in_junction: np.ndarray, cfg: ExpertConfi
     inside = bool(world.ego_lane >= 0 and lanes.junction[world.ego_lane] >= 0)
     junction_m, command = next_junction(view, in_junction, cfg.command_lookahead_m,
                                         half_len_m, inside)
+    far, near = route_points(view, e.xy, e.heading, (cfg.target_point_m, cfg.near_point_m))
     return Navigation(lane, float(lanes.speed_limit[lane]) * 3.6, inside, junction_m, command,
-                      target_point(view, e.xy, e.heading, cfg.target_point_m),
-                      target_point(view, e.xy, e.heading, cfg.near_point_m))
+                      far, near)
 
 
 __all__ = ["Navigation", "current_lane", "navigation"]

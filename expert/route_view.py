@@ -98,7 +98,8 @@ def next_junction(view: RouteView, in_junction: np.ndarray, lookahead_m: float,
             RoadOption(int(route.options[j])))
 
 
-def target_point(view: RouteView, xy: np.ndarray, heading: float, ahead_m: float
+def route_points(view: RouteView, xy: np.ndarray, heading: float, ahead_m: tuple[float, ...]
                  ) -> np.ndarray:
-    """The route point `ahead_m` m along the route from the ego, in the ego frame (2,) m."""
-    return to_ego(view.points_at(np.array([view.progress_m + ahead_m])), xy, heading)[0]
+    """The route points `ahead_m` (k,) m along the route from the ego, in the ego frame
+    (k, 2) m."""
+    return to_ego(view.points_at(view.progress_m + np.asarray(ahead_m)), xy, heading)
