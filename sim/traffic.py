@@ -17,6 +17,10 @@ and carries the next `K` lanes it will drive (`path`). Per step, for all actors 
 - free obstacles (pedestrians on the road, the ego off its lane or in a junction) stop an actor
   when they are in the box ahead of it, or right beside it (within `SWING_M` of its body)
   while it stands;
+- letting a parked ego out: on the driving lane it pulls out into, a follower that can still
+  stop comfortably (v^2 <= 2 b gap) stops behind the ego's position as behind a car of its own
+  lane, so a queue does not close up beside a parked ego (CARLA's ParkingExit keeps the lane
+  beside the spot clear); followers already beside it, or too fast to stop, drive on;
 - speed: the Intelligent Driver Model towards the leader or the hold point, with desired speed
   capped by the speed limit, the lane's curvature and, ahead of time, the next lane's limit;
 - lane changes on multi-lane roads when a slower leader blocks and the target gaps are safe,
@@ -413,7 +417,9 @@ class Traffic:
         lane-bound occupants `lane`, `s`, `v`, `half` (M,) (the ego, scenario vehicles) and free
         obstacles `z` (Q,) complex positions x + iy with radii `r_free` (Q,) m (pedestrians,
         the ego wherever it is) and `swing` (Q,) bool (those that hold a standing vehicle from
-        beside it). busy_crosswalks: ids of crosswalks with someone on them.
+        beside it); `let_in`, `let_in_s`, `let_in_half` (P,) (P <= 1): the driving lane a parked
+        ego pulls out into, the ego's arc length on it (m) and its half length (m).
+        busy_crosswalks: ids of crosswalks with someone on them.
         """
         n = len(self)
         if n == 0:
@@ -509,6 +515,15 @@ class Traffic:
                 closer = gf < gap
                 gap = np.where(closer, gf, gap)
                 v_lead = np.where(closer, 0.0, v_lead)
+        # ---- letting a parked ego in: a follower that can still stop comfortably keeps
+        # the space beside it clear (it stops behind it as behind a car on its own lane) ----
+        for ln, s_in, h_in in zip(ext["let_in"].tolist(), ext["let_in_s"].tolist(),
+                                  ext["let_in_half"].tolist(), strict=True):
+            g_in = s_in - h_in - front
+            polite = (lane0 == ln) & (g_in > 0) & (g_in < gap) & (
+                v * v <= self.two_b * g_in)
+            gap = np.where(polite, g_in, gap)
+            v_lead = np.where(polite, 0.0, v_lead)
         # ---- hold points and junction grants ----
         entering = self.entry & ~self.granted
         hold_gap = self.hold - front

@@ -21,7 +21,7 @@ from sim.scripted import Scripted
 from sim.sensors.weather import Weather
 from sim.signals import Signals
 from sim.traffic import Traffic
-from sim.types import ActorKind, Controller
+from sim.types import ActorKind, Controller, LaneKind
 from sim.walkers import CROSS, Walkers
 
 MAINTAIN_EVERY = 20  # steps between spawn / despawn passes (1 s)
@@ -195,6 +195,7 @@ class World:
         z = np.concatenate([ego_z if ego_free else self._empty,
                             sc.xy[:, 0] + 1j * sc.xy[:, 1], w.xy[road, 0] + 1j * w.xy[road, 1]])
         lanes = self._ego_lanes() if on_lane else []
+        out = self._pull_out_lane() if on_lane else -1
         return {
             "lane": np.array(lanes, np.int64),
             "s": np.full(len(lanes), self.ego_s),
@@ -205,7 +206,25 @@ class World:
                                       sc.size[:, 1] / 2, np.full(len(road), 0.3)]),
             "swing": np.concatenate([np.ones(len(ego_z) if ego_free else 0, bool),
                                      sc.kind != ActorKind.VEHICLE, np.ones(len(road), bool)]),
+            "let_in": np.array([out] if out >= 0 else [], np.int64),
+            "let_in_s": np.array([self.ego_s * self.map.lanes.length[out]
+                                  / self.map.lanes.length[self.ego_lane]] if out >= 0 else []),
+            "let_in_half": np.full(int(out >= 0), self.config.ego.length_m / 2),
         }
+
+    def _pull_out_lane(self) -> int:
+        """The driving lane a parked ego pulls out into: the nearest same-direction driving lane
+        beside its parking lane, towards the road (-1 when the ego is not on a parking lane)."""
+        lt = self.map.lanes
+        lane = self.ego_lane
+        if lt.kind[lane] != LaneKind.PARKING or lt.road[lane] < 0:
+            return -1
+        group = next((g for g in self.map.roads[int(lt.road[lane])].groups if lane in g), ())
+        driving = [x for x in group if lt.kind[x] == LaneKind.DRIVING]
+        if not driving:
+            return -1
+        k = group.index(lane)
+        return min(driving, key=lambda x: abs(group.index(x) - k))
 
     def _ego_lanes(self) -> list[int]:
         """The lanes the ego occupies: its lane, and the same-direction lane beside it once its

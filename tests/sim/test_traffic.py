@@ -462,3 +462,39 @@ def test_an_ego_across_the_lane_line_occupies_both_lanes() -> None:
         xy, h = lt.pose(np.array([lane]), np.array([150.0]), np.array([d]))
         w.reset(0, xy[0], float(h[0]))
         assert w.ego_lane == lane and w._external()["lane"].tolist() == lanes
+
+
+def _parking_spot(w: World) -> tuple[int, int]:
+    """A long parking lane and the driving lane beside it that a parked ego pulls out into."""
+    lt = w.map.lanes
+    for road in w.map.roads:
+        for g in road.groups:
+            park = [x for x in g if lt.kind[x] == LaneKind.PARKING and lt.length[x] > 60.0]
+            drive = [x for x in g if lt.kind[x] == LaneKind.DRIVING]
+            if park and drive:
+                return int(park[0]), int(drive[0])
+    raise AssertionError("no parking lane beside a driving lane")
+
+
+@pytest.mark.parametrize("can_stop", [True, False])
+def test_a_follower_that_can_stop_leaves_room_for_a_parked_ego(can_stop: bool) -> None:
+    """A car on the driving lane beside a parked ego stops behind the ego's position when it can
+    still stop comfortably (so no queue closes up beside the spot); a car too fast and too close
+    to stop drives on past."""
+    w = quiet_world("urban")
+    clear(w)
+    lt, tr = w.map.lanes, w.traffic
+    park, drive = _parking_spot(w)
+    xy, h = lt.pose(np.array([park]), np.array([40.0]), np.array([0.0]))
+    w.reset(0, xy[0], float(h[0]))
+    clear(w)
+    assert w.ego_lane == park and w._external()["let_in"].tolist() == [drive]
+    ego_s = 40.0 * lt.length[drive] / lt.length[park]
+    s0, v0 = (ego_s - 30.0, 8.0) if can_stop else (ego_s - 8.0, 12.0)
+    a = place(tr, [drive], s0, v0)
+    _run(w, 200)
+    r = row(tr, a)
+    if can_stop:
+        assert r >= 0 and tr.lane[r] == drive and tr.s[r] < ego_s - 4.0 and tr.v[r] < 0.1
+    else:
+        assert r < 0 or tr.lane[r] != drive or tr.s[r] > ego_s + 10.0
