@@ -2,6 +2,7 @@
 
     drivecot-routes inspect FILE|train|val|test|eval  one JSON object describing the routes
     drivecot-routes generate --n N --seed S --out FILE [--split train] [--types T1,T2]
+                             [--type-weights T1=W1,T2=W2]
 
 Errors (a malformed file, a bad argument) print the message on stderr and exit with status 1.
 """
@@ -17,7 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.route_file import RouteSpec, read_routes, write_routes
-from scenarios.route_sets import SPLITS, builtin_routes, generate_routes, scenario_types
+from scenarios.route_sets import (
+    SPLITS,
+    builtin_routes,
+    generate_routes,
+    scenario_types,
+    type_weights,
+)
 from sim.sensors.weather import time_of_day
 
 WEATHER_FIELDS = ("cloudiness", "precipitation", "precipitation_deposits", "wetness",
@@ -68,12 +75,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_gen.add_argument("--types", default="all",
                        help="scenario types to place, a comma list (default: all); every "
                             "route then holds at least one of them and no other type")
+    p_gen.add_argument("--type-weights", default="",
+                       help="draw weights of the scenario types, a comma list TYPE=WEIGHT "
+                            "(default: every type 1; 0 leaves a type out), e.g. "
+                            "ControlLoss=0.2,InvadingTurn=3")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "inspect":
             print(json.dumps(inspect_file(args.file), indent=1))
         else:
-            routes = generate_routes(args.n, args.seed, args.split, scenario_types(args.types))
+            routes = generate_routes(args.n, args.seed, args.split, scenario_types(args.types),
+                                     type_weights(args.type_weights))
             write_routes(args.out, routes)
             print(json.dumps({"out": args.out, "split": args.split, "seed": args.seed,
                               "num_routes": len(routes),

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import zlib
+from collections.abc import Mapping
 from dataclasses import replace
 from functools import lru_cache
 
@@ -303,26 +304,40 @@ def _params(m: Map, typ: str, dense: Route, t: int, rng: np.random.Generator
 
 
 def _scenarios(m: Map, dense: Route, rng: np.random.Generator, world: World,
-               only: frozenset[str] | None = None) -> list[ScenarioSpec]:
+               only: frozenset[str] | None = None,
+               weights: Mapping[str, float] | None = None) -> list[ScenarioSpec]:
     """Scenarios on `dense`: ParkingExit first where it fits, then slots at least
     SCENARIO_GAP_M apart, each with a type drawn among those suiting it (favouring types not
     yet used on this route); with `only`, of those types alone (slots that suit none stay
-    free). Each is placed only where its own set-up succeeds on `world` (an empty world of
-    the map: scenarios.placement); one that does not gives way to another type of its slot
-    (drawn from a stream of the slot's own, so the other scenarios stay as they are), or
-    leaves the slot free."""
+    free); with `weights` (`type_weights`), drawn in proportion to them, and never a type
+    of weight 0 (ParkingExit, which has the route's start to itself, is placed where it fits
+    unless its weight is 0). Each is placed only where its own set-up succeeds on `world`
+    (an empty world of the map: scenarios.placement); one that does not gives way to another
+    type of its slot (drawn from a stream of the slot's own, so the other scenarios stay as
+    they are), or leaves the slot free."""
     chosen: list[tuple[int, str, list[str]]] = []
-    if (only is None or "ParkingExit" in only) and int(dense.lanes[0]) in _parking_right(m):
+
+    def weight(typ: str) -> float:
+        return 1.0 if weights is None else float(weights.get(typ, 1.0))
+
+    if (only is None or "ParkingExit" in only) and weight("ParkingExit") > 0 \
+            and int(dense.lanes[0]) in _parking_right(m):
         chosen.append((0, "ParkingExit", ["ParkingExit"]))
     last = chosen[-1][0] if chosen else -10**9
     used: dict[str, int] = {}
     for t, types, kind in _slots(m, dense):
         if only is not None:
             types = [x for x in types if x in only]
+        if weights is not None:
+            types = [x for x in types if weight(x) > 0]
         if not types or t - last < SCENARIO_GAP_M or (kind == "road" and rng.random() < 0.35):
             continue
         fresh = [x for x in types if x not in used] or types
-        typ = str(fresh[int(rng.integers(len(fresh)))])
+        if weights is None:
+            typ = str(fresh[int(rng.integers(len(fresh)))])
+        else:
+            w = np.array([weight(x) for x in fresh])
+            typ = str(fresh[int(rng.choice(len(fresh), p=w / w.sum()))])
         used[typ] = used.get(typ, 0) + 1
         chosen.append((t, typ, types))
         last = t
@@ -354,10 +369,12 @@ def _scenarios(m: Map, dense: Route, rng: np.random.Generator, world: World,
 
 # ---- public -----------------------------------------------------------------------------------
 def generate_route(route_id: str, map_name: str, map_seed: int, rng: np.random.Generator,
-                   max_tries: int = 20, only: frozenset[str] | None = None) -> RouteSpec:
+                   max_tries: int = 20, only: frozenset[str] | None = None,
+                   weights: Mapping[str, float] | None = None) -> RouteSpec:
     """One route on map (`map_name`, `map_seed`), drawn from `rng`; its scenarios lie on its
     dense route (checked). With `only` (scenario type names), scenarios of those types alone,
-    and a route that holds none of them is drawn again."""
+    and a route that holds none of them is drawn again; `weights`: the types' draw weights
+    (`type_weights`)."""
     m = _map(map_name, int(map_seed))
     world = empty_world(map_name, int(map_seed))
     for _ in range(max_tries):
@@ -372,7 +389,7 @@ def generate_route(route_id: str, map_name: str, map_seed: int, rng: np.random.G
             continue
         if dense.length_m < 0.9 * MIN_ROUTE_M:
             continue
-        spec = replace(bare, scenarios=_scenarios(m, dense, rng, world, only))
+        spec = replace(bare, scenarios=_scenarios(m, dense, rng, world, only, weights))
         kept, _dropped = scenarios_on_route(spec, dense)
         if only is not None and not kept:
             continue
@@ -395,17 +412,46 @@ def scenario_types(names: str) -> frozenset[str] | None:
     return out
 
 
+def type_weights(text: str) -> dict[str, float] | None:
+    """Scenario type draw weights from a comma list `TYPE=WEIGHT,...` ("" gives None: every
+    type alike). A type not named weighs 1; weight 0 leaves the type out. An unknown type, a
+    weight that is not a number >= 0, or an item without `=` raises naming it."""
+    if not text.strip():
+        return None
+    out: dict[str, float] = {}
+    for item in (x.strip() for x in text.split(",") if x.strip()):
+        name, eq, value = item.partition("=")
+        name = name.strip()
+        if not eq:
+            raise ValueError(f"--type-weights item {item!r}: expected TYPE=WEIGHT")
+        if name not in SCENARIO_TYPES:
+            raise ValueError(f"--type-weights type {name!r}: not in the catalogue "
+                             f"({', '.join(sorted(SCENARIO_TYPES))})")
+        try:
+            w = float(value)
+        except ValueError:
+            w = -1.0
+        if not (w >= 0 and math.isfinite(w)):
+            raise ValueError(f"--type-weights {name}: weight {value.strip()!r} is not a "
+                             "number >= 0")
+        out[name] = w
+    return out
+
+
 ONLY_TRIES = 200  # route draws per map when the scenario types are restricted
 ONLY_MAPS = 8  # maps tried per route then (some maps fit no route with the types)
 
 
 def generate_routes(n: int, seed: int, split: str = "train",
-                    only: frozenset[str] | None = None) -> list[RouteSpec]:
+                    only: frozenset[str] | None = None,
+                    weights: Mapping[str, float] | None = None) -> list[RouteSpec]:
     """`n` routes for `split` from `seed` (deterministic): maps cycle through MAP_MIX from a
     seeded offset, map seeds are drawn from SPLIT_SEEDS[split]; ids `"<split>-<seed>-<i>"`.
     With `only` (scenario type names, `scenario_types`), every route holds scenarios of those
     types alone, at least one: a map that fits none is passed over for the next of the mix
-    (ONLY_MAPS at most per route). Without it the routes are as they always were."""
+    (ONLY_MAPS at most per route). With `weights` (`type_weights`), each slot draws its type
+    in proportion to them (1 for a type not named, 0 never). Without either the routes are as
+    they always were."""
     _check_split(split)
     if n < 0:
         raise ValueError(f"n must be >= 0, got {n}")
@@ -420,12 +466,13 @@ def generate_routes(n: int, seed: int, split: str = "train",
         route_rng = np.random.default_rng([int(seed), split_i, i])
         route_id = f"{split}-{seed}-{i:03d}"
         if only is None:
-            out.append(generate_route(route_id, map_name, map_seed, route_rng))
+            out.append(generate_route(route_id, map_name, map_seed, route_rng,
+                                      weights=weights))
             continue
         for k in range(ONLY_MAPS):
             try:
                 out.append(generate_route(route_id, MAP_MIX[(offset + i + k) % len(MAP_MIX)],
-                                          map_seed, route_rng, ONLY_TRIES, only))
+                                          map_seed, route_rng, ONLY_TRIES, only, weights))
                 break
             except ValueError:
                 map_seed = int(pool[int(route_rng.integers(len(pool)))])
@@ -448,4 +495,4 @@ def _builtin(name: str, n: int, seed: int) -> tuple[RouteSpec, ...]:
 
 
 __all__ = ["BUILTIN_SETS", "MAP_MIX", "SPLITS", "SPLIT_SEEDS", "WEATHER_FAMILIES",
-           "builtin_routes", "generate_route", "generate_routes", "scenario_types"]
+           "builtin_routes", "generate_route", "generate_routes", "scenario_types", "type_weights"]

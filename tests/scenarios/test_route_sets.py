@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from scenarios.route_sets import (
     builtin_routes,
     generate_routes,
     scenario_types,
+    type_weights,
 )
 
 
@@ -142,3 +144,32 @@ def test_inspect_takes_the_built_in_set_names_and_counts_types(capsys):
     assert d["num_routes"] == BUILTIN_SETS["eval"][0]
     assert sum(d["scenario_types"].values()) == sum(r["num_scenarios"] for r in d["routes"])
     assert d["scenario_types"]["ParkingExit"] == 2
+
+
+def test_type_weights_parse_and_name_what_is_wrong():
+    assert type_weights("") is None
+    assert type_weights("ControlLoss=0, HardBreakRoute=2.5") == {"ControlLoss": 0.0,
+                                                                 "HardBreakRoute": 2.5}
+    for bad, match in (("Nope=1", "'Nope'"), ("ControlLoss=-1", "'-1'"),
+                       ("ControlLoss=x", "'x'"), ("ControlLoss", "TYPE=WEIGHT"),
+                       ("ControlLoss=nan", "'nan'")):
+        with pytest.raises(ValueError, match=match):
+            type_weights(bad)
+    assert main(["generate", "--n", "1", "--seed", "0", "--out", "/dev/null",
+                 "--type-weights", "ControlLoss=-2"]) == 1
+
+
+def test_type_weights_shift_the_mix_and_zero_leaves_a_type_out(routes, tmp_path, capsys):
+    base = Counter(s.type for r in routes for s in r.scenarios)
+    assert base["ControlLoss"] > 0 and base["HardBreakRoute"] > 0
+    off = generate_routes(4, 11, "train", weights={"ControlLoss": 0.0, "HardBreakRoute": 0.0})
+    types = Counter(s.type for r in off for s in r.scenarios)
+    assert sum(types.values()) > 0 and not {"ControlLoss", "HardBreakRoute"} & set(types)
+    heavy = generate_routes(4, 11, "train", weights={"ControlLoss": 100.0})
+    assert Counter(s.type for r in heavy for s in r.scenarios)["ControlLoss"] > \
+        base["ControlLoss"]
+    out = tmp_path / "w.xml"
+    assert main(["generate", "--n", "4", "--seed", "11", "--out", str(out),
+                 "--type-weights", "ControlLoss=0,HardBreakRoute=0"]) == 0
+    capsys.readouterr()
+    assert routes_to_xml(read_routes(out)) == routes_to_xml(off)
