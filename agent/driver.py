@@ -77,10 +77,12 @@ class DriverConfig:
     yellow; a stop sign not yet cleared), it drives
     at `creep_kmh` for `creep_s`, unless something is in the box ahead: its predicted ahead
     vehicle within `creep_clear_m`, or (`creep_lidar`) a LiDAR return (sim.sensors.lidar's
-    default roof mount, scanned only while the net would creep) between the front bumper and
-    `creep_clear_m` ahead of it, within `creep_box_margin_m` of the ego's width on each side
-    and at least `creep_box_min_z_m` above the ground: parked cars, props and actors that are
-    no "ahead vehicle" of the CoT, which the net would otherwise push into.
+    default roof mount, scanned only while the net would creep) in the box that the creep
+    sweeps: along the planned waypoints from the front bumper to `creep_clear_m` ahead of it
+    (`on_path`), within `creep_box_margin_m` of the ego's width on each side and at least
+    `creep_box_min_z_m` above the ground: parked cars, props and actors that are no "ahead
+    vehicle" of the CoT, which the net would otherwise push into. A car that a pull-out
+    steers past does not hold it.
 
     The light view (`light_net`): where the run has one (agent.light), the CoT's light state
     and light hazard are its predictions (from the front camera at the dataset's resolution),
@@ -138,6 +140,32 @@ def dataset_cameras(run: Path) -> tuple[tuple[CameraSpec, ...], int]:
         "x", "y", "z", "roll", "pitch", "yaw", "fov", "width", "height")})
         for cid in VIEWS if cid in cams)
     return specs, int(info["jpeg_quality"])
+
+
+def on_path(points: np.ndarray, path: np.ndarray, start_m: float, length_m: float,
+            half_width_m: float) -> np.ndarray:
+    """Which `points` (N, 2) lie in the box swept along the polyline `path` (K, 2), K >= 2:
+    within `half_width_m` of it, at arc lengths between `start_m` and `start_m + length_m`
+    from its first point (m; all in one frame). Beyond its last point the path goes straight
+    on along its last segment; a point's arc length is that of its nearest foot on the path.
+    Segments shorter than 1 mm are dropped (a path of none is straight along +x). (N,) bool."""
+    seg = np.diff(path, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    keep = seg_len > 1e-3
+    a, seg, seg_len = path[:-1][keep], seg[keep], seg_len[keep]
+    if not len(seg):
+        a, seg, seg_len = path[:1], np.array([[1.0, 0.0]]), np.ones(1)
+    unit = seg / seg_len[:, None]
+    arc0 = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+    rel = points[:, None, :] - a[None]  # (N, S, 2)
+    hi = np.append(seg_len[:-1], np.inf)  # the last segment runs on
+    along = np.clip((rel * unit[None]).sum(-1), 0.0, hi[None])  # (N, S)
+    off = rel - along[..., None] * unit[None]
+    dist = np.hypot(off[..., 0], off[..., 1])
+    k = np.argmin(dist, axis=1) if len(points) else np.zeros(0, np.int64)
+    rows = np.arange(len(points))
+    arc = arc0[k] + along[rows, k]
+    return (dist[rows, k] < half_width_m) & (arc > start_m) & (arc < start_m + length_m)
 
 
 class CoTDriver:
@@ -203,14 +231,17 @@ class CoTDriver:
         return min(v for _, v in self.recent)
 
     def _box_occupied(self, world) -> bool:
-        """Whether a LiDAR return lies in the creep box ahead of the ego (DriverConfig)."""
-        c, ego, spec = self.config, world.config.ego, self.lidar
+        """Whether a LiDAR return lies in the creep box ahead of the ego (DriverConfig): the
+        box swept along the planned waypoints (straight ahead before the first plan), which
+        the creep drives, so a car that a pull-out steers past does not hold it."""
+        c, e, ego, spec = self.config, world.ego, world.config.ego, self.lidar
         pts = scan_world(world, spec)  # sensor frame; the mount is level and faces forward
         x, y, z = pts[:, 0] + spec.x, pts[:, 1] + spec.y, pts[:, 2] + spec.z  # ego frame
-        front = ego.length_m / 2
-        inside = ((x > front) & (x < front + c.creep_clear_m)
-                  & (np.abs(y) < ego.width_m / 2 + c.creep_box_margin_m)
-                  & (z > c.creep_box_min_z_m))
+        high = z > c.creep_box_min_z_m
+        path = np.array([[0.0, 0.0], [1.0, 0.0]]) if self.plan_world is None else \
+            np.concatenate([np.zeros((1, 2)), to_ego(self.plan_world, e.xy, e.heading)])
+        inside = on_path(np.stack([x[high], y[high]], axis=1), path, ego.length_m / 2,
+                         c.creep_clear_m, ego.width_m / 2 + c.creep_box_margin_m)
         return bool(inside.any())
 
     def _creep_kmh(self, target_kmh: float, speed_mps: float,

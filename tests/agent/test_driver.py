@@ -18,7 +18,7 @@ from agent.checkpoint import BEST_FILE, MODEL_FILE, save_model
 from agent.config import get_config
 from agent.data import DATASET_INFO
 from agent.decision import make_cot, prior_thresholds
-from agent.driver import CheckpointDriver, DriverConfig, direct_target_kmh
+from agent.driver import CheckpointDriver, DriverConfig, direct_target_kmh, on_path
 from agent.model import DriveCoTAgent
 from expert.config import ExpertConfig
 from expert.cot import FinalDecision, decide
@@ -208,6 +208,44 @@ def test_the_creep_box_sees_a_parked_car_ahead_and_not_one_beside(tmp_path):
         at = xy + fwd * (ego.length_m + ahead_m) + right * side_m
         world.script_crossing(ActorKind.VEHICLE, at, at + fwd, 0.0, delay_s=100.0)
         assert d._box_occupied(world) is blocks, (ahead_m, side_m)
+
+
+def test_the_creep_box_follows_the_planned_path(tmp_path):
+    """With a plan that pulls out to the left (3 m over the first 10 m), a car 2 m ahead of
+    the bumper and 1.8 m to the right no longer blocks the creep (the straight box holds it,
+    as above), and a car on the bent path does."""
+    from sim.types import ActorKind
+
+    d = CheckpointDriver(_run(tmp_path))
+    world = World(WorldConfig(map="urban", vehicles_count=0, pedestrians_count=0))
+    route = random_route(world.map, np.random.default_rng(0), 200.0)
+    xy, h = route.points[0], float(route.heading[0])
+    fwd, right = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
+    ego = world.config.ego
+    world.reset(0, xy, h)
+    d.reset(world.map, route)
+    s = np.arange(1.0, 11.0)
+    d._plan(world.ego, np.stack([s, -0.3 * s], axis=1))
+    for ahead_m, side_m, blocks in ((2.0, 1.8, False), (2.0, -1.8, True)):
+        world.reset(0, xy, h)
+        at = xy + fwd * (ego.length_m + ahead_m) + right * side_m
+        world.script_crossing(ActorKind.VEHICLE, at, at + fwd, 0.0, delay_s=100.0)
+        assert d._box_occupied(world) is blocks, (ahead_m, side_m)
+
+
+def test_on_path_is_the_straight_box_on_a_straight_path_and_bends_with_the_path():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-10.0, 10.0, (4000, 2))
+    box = (pts[:, 0] > 2.3) & (pts[:, 0] < 7.3) & (np.abs(pts[:, 1]) < 1.25)
+    assert box.sum() > 50
+    for path in (np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 0.0], [0.0, 0.0]]),
+                 np.array([[0.0, 0.0], [3.0, 0.0], [10.0, 0.0]])):
+        assert np.array_equal(on_path(pts, path, 2.3, 5.0, 1.25), box)
+    bend = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 10.0]])  # a right angle 3 m ahead
+    got = on_path(np.array([[4.5, 0.0], [3.5, 2.0], [3.0, 4.0], [3.0, 7.5]]), bend, 2.3, 5.0,
+                  1.0)
+    assert got.tolist() == [False, True, True, False]
+    assert on_path(np.zeros((0, 2)), bend, 2.3, 5.0, 1.0).shape == (0,)
 
 
 def test_a_brake_holds_for_hold_s_over_the_next_inferences(tmp_path):
