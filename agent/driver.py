@@ -162,7 +162,7 @@ def on_path(points: np.ndarray, path: np.ndarray, start_m: float, length_m: floa
     along = np.clip((rel * unit[None]).sum(-1), 0.0, hi[None])  # (N, S)
     off = rel - along[..., None] * unit[None]
     dist = np.hypot(off[..., 0], off[..., 1])
-    k = np.argmin(dist, axis=1) if len(points) else np.zeros(0, np.int64)
+    k = np.argmin(dist, axis=1)
     rows = np.arange(len(points))
     arc = arc0[k] + along[rows, k]
     return (dist[rows, k] < half_width_m) & (arc > start_m) & (arc < start_m + length_m)

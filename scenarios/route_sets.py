@@ -427,13 +427,13 @@ def type_weights(text: str) -> dict[str, float] | None:
         if name not in SCENARIO_TYPES:
             raise ValueError(f"--type-weights type {name!r}: not in the catalogue "
                              f"({', '.join(sorted(SCENARIO_TYPES))})")
+        bad = ValueError(f"--type-weights {name}: weight {value.strip()!r} is not a number >= 0")
         try:
             w = float(value)
         except ValueError:
-            w = -1.0
+            raise bad from None
         if not (w >= 0 and math.isfinite(w)):
-            raise ValueError(f"--type-weights {name}: weight {value.strip()!r} is not a "
-                             "number >= 0")
+            raise bad
         out[name] = w
     return out
 

@@ -417,8 +417,8 @@ class Traffic:
         lane-bound occupants `lane`, `s`, `v`, `half` (M,) (the ego, scenario vehicles) and free
         obstacles `z` (Q,) complex positions x + iy with radii `r_free` (Q,) m (pedestrians,
         the ego wherever it is) and `swing` (Q,) bool (those that hold a standing vehicle from
-        beside it); `let_in`, `let_in_s`, `let_in_half` (P,) (P <= 1): the driving lane a parked
-        ego pulls out into, the ego's arc length on it (m) and its half length (m).
+        beside it); `let_in`, `let_in_s` (P,) (P <= 1): the driving lane a parked ego pulls out
+        into and the arc length of the ego's rear on it (m).
         busy_crosswalks: ids of crosswalks with someone on them.
         """
         n = len(self)
@@ -517,9 +517,8 @@ class Traffic:
                 v_lead = np.where(closer, 0.0, v_lead)
         # ---- letting a parked ego in: a follower that can still stop comfortably keeps
         # the space beside it clear (it stops behind it as behind a car on its own lane) ----
-        for ln, s_in, h_in in zip(ext["let_in"].tolist(), ext["let_in_s"].tolist(),
-                                  ext["let_in_half"].tolist(), strict=True):
-            g_in = s_in - h_in - front
+        for ln, rear in zip(ext["let_in"].tolist(), ext["let_in_s"].tolist(), strict=True):
+            g_in = rear - front
             polite = (lane0 == ln) & (g_in > 0) & (g_in < gap) & (
                 v * v <= self.two_b * g_in)
             gap = np.where(polite, g_in, gap)

@@ -208,8 +208,8 @@ class World:
                                      sc.kind != ActorKind.VEHICLE, np.ones(len(road), bool)]),
             "let_in": np.array([out] if out >= 0 else [], np.int64),
             "let_in_s": np.array([self.ego_s * self.map.lanes.length[out]
-                                  / self.map.lanes.length[self.ego_lane]] if out >= 0 else []),
-            "let_in_half": np.full(int(out >= 0), self.config.ego.length_m / 2),
+                                  / self.map.lanes.length[self.ego_lane]
+                                  - self.config.ego.length_m / 2] if out >= 0 else []),
         }
 
     def _pull_out_lane(self) -> int:
