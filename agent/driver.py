@@ -7,7 +7,9 @@ the run's `dataset.json`, written by drivecot-train), rendered from the world, p
 JPEG at the dataset's quality (the lossy step the training images went through) and decoded
 at the model's resolution; its own speed; the route (the navigation command of the next
 junction and a target point 30 m along it, as the expert's labels define them); the speed
-limit of its lane (from the map, as a driver reads signs). Nothing else of the world.
+limit of its lane (from the map, as a driver reads signs); and, for its two safety layers
+only (the creep net's box and the emergency brake, agent.emergency; the CoT never sees it),
+the roof LiDAR. Nothing else of the world.
 
 Every `every_ticks` ticks (default 5: 4 Hz) it renders and runs the model on the clip of the
 current frame and the frames 10 and 20 ticks before (2 Hz, as trained; the earliest frames
@@ -19,10 +21,11 @@ variant), which run logs and videos show.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,8 +33,17 @@ import torch
 
 from agent.calibration import load_thresholds
 from agent.checkpoint import load_model, run_and_weights
+from agent.corridor import on_path, path_arc
 from agent.data import DATASET_INFO
 from agent.decision import final_decisions, predicted_cots, prior_thresholds
+from agent.emergency import (
+    EmergencyConfig,
+    GapTrack,
+    Movers,
+    blobs,
+    crossing_gap,
+    standing_cap_mps,
+)
 from agent.light import crop, load_light, with_light_view
 from agent.model import MODEL_INPUTS
 from dataset.reader import decode_jpeg, reduced_flag
@@ -52,6 +64,7 @@ from sim.sensors.suite import SensorSuite
 from sim.types import LightState
 
 FRAME_GAP_TICKS = 10  # 2 Hz frames at 20 Hz
+STATS = ("ticks", "creep", "aeb_capped", "aeb_full_brake")  # CoTDriver.stats()'s keys
 
 
 @dataclass(frozen=True)
@@ -84,6 +97,10 @@ class DriverConfig:
     vehicle" of the CoT, which the net would otherwise push into. A car that a pull-out
     steers past does not hold it.
 
+    The emergency brake (`aeb`, as agent.emergency, its parameters `emergency`): the LiDAR's
+    returns on the planned path and small movers heading into it cap the target speed at one
+    from which the ego stops short of them; the CoT stays the model's.
+
     The light view (`light_net`): where the run has one (agent.light), the CoT's light state
     and light hazard are its predictions (from the front camera at the dataset's resolution),
     not the main network's.
@@ -105,6 +122,8 @@ class DriverConfig:
     creep_lidar: bool = True
     creep_box_margin_m: float = 0.3
     creep_box_min_z_m: float = 0.3
+    aeb: bool = True
+    emergency: EmergencyConfig = field(default_factory=EmergencyConfig)
     light_net: bool = True
 
     def __post_init__(self) -> None:
@@ -142,32 +161,6 @@ def dataset_cameras(run: Path) -> tuple[tuple[CameraSpec, ...], int]:
     return specs, int(info["jpeg_quality"])
 
 
-def on_path(points: np.ndarray, path: np.ndarray, start_m: float, length_m: float,
-            half_width_m: float) -> np.ndarray:
-    """Which `points` (N, 2) lie in the box swept along the polyline `path` (K, 2), K >= 2:
-    within `half_width_m` of it, at arc lengths between `start_m` and `start_m + length_m`
-    from its first point (m; all in one frame). Beyond its last point the path goes straight
-    on along its last segment; a point's arc length is that of its nearest foot on the path.
-    Segments shorter than 1 mm are dropped (a path of none is straight along +x). (N,) bool."""
-    seg = np.diff(path, axis=0)
-    seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    keep = seg_len > 1e-3
-    a, seg, seg_len = path[:-1][keep], seg[keep], seg_len[keep]
-    if not len(seg):
-        a, seg, seg_len = path[:1], np.array([[1.0, 0.0]]), np.ones(1)
-    unit = seg / seg_len[:, None]
-    arc0 = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
-    rel = points[:, None, :] - a[None]  # (N, S, 2)
-    hi = np.append(seg_len[:-1], np.inf)  # the last segment runs on
-    along = np.clip((rel * unit[None]).sum(-1), 0.0, hi[None])  # (N, S)
-    off = rel - along[..., None] * unit[None]
-    dist = np.hypot(off[..., 0], off[..., 1])
-    k = np.argmin(dist, axis=1)
-    rows = np.arange(len(points))
-    arc = arc0[k] + along[rows, k]
-    return (dist[rows, k] < half_width_m) & (arc > start_m) & (arc < start_m + length_m)
-
-
 class CoTDriver:
     """The decision layer every CoT driver shares: a CoT (`_infer`, every `every_ticks`
     ticks) -> `expert.cot.decide`'s target speed, with the stop-sign cleared state and the
@@ -197,9 +190,20 @@ class CoTDriver:
         self.rest_ticks = 0  # consecutive ticks at rest
         self.recent: list[tuple[float, float]] = []  # (t s, target km/h) of recent inferences
         self.creep_ticks = 0  # ticks of creeping left
+        self.gap_track = GapTrack()  # the nearest return on the path (agent.emergency)
+        self.movers = Movers()
+        self.cross_gap = math.inf  # m, where a mover's forecast meets the ego (inf: none)
+        self.aeb_braking = False  # whether the last step braked fully for the emergency brake
+        self.counts = dict.fromkeys(STATS, 0)  # ticks in which each safety layer acted
 
     def _infer(self, world, kmh: float, nav: Navigation) -> None:
         raise NotImplementedError
+
+    def stats(self) -> dict[str, int]:
+        """Ticks of this route so far, and those in which each safety layer acted (`STATS`):
+        the creep net drove, the emergency brake lowered the target speed, it braked fully;
+        results.json's driver_stats."""
+        return dict(self.counts)
 
     def _plan(self, e, waypoints_ego: np.ndarray) -> None:
         """Keep waypoints (10, 2) of the ego frame now as the plan, in the world frame."""
@@ -230,19 +234,67 @@ class CoTDriver:
         self.recent.append((t, self.target_kmh))
         return min(v for _, v in self.recent)
 
-    def _box_occupied(self, world) -> bool:
-        """Whether a LiDAR return lies in the creep box ahead of the ego (DriverConfig): the
-        box swept along the planned waypoints (straight ahead before the first plan), which
-        the creep drives, so a car that a pull-out steers past does not hold it."""
-        c, e, ego, spec = self.config, world.ego, world.config.ego, self.lidar
+    def _returns(self, world) -> np.ndarray:
+        """A scan of the LiDAR (sim.sensors.lidar's default roof mount): its returns at least
+        `creep_box_min_z_m` above the ground, in the ego frame (x forward, y right): (N, 2) m."""
+        spec = self.lidar
         pts = scan_world(world, spec)  # sensor frame; the mount is level and faces forward
-        x, y, z = pts[:, 0] + spec.x, pts[:, 1] + spec.y, pts[:, 2] + spec.z  # ego frame
-        high = z > c.creep_box_min_z_m
-        path = np.array([[0.0, 0.0], [1.0, 0.0]]) if self.plan_world is None else \
-            np.concatenate([np.zeros((1, 2)), to_ego(self.plan_world, e.xy, e.heading)])
-        inside = on_path(np.stack([x[high], y[high]], axis=1), path, ego.length_m / 2,
+        high = pts[:, 2] + spec.z > self.config.creep_box_min_z_m
+        return np.stack([pts[high, 0] + spec.x, pts[high, 1] + spec.y], axis=1).astype(
+            np.float64)
+
+    def _path_ego(self, e) -> np.ndarray:
+        """The path ahead in the ego frame (K, 2) m: from its centre through the planned
+        waypoints that still lie ahead of it (the plan is up to `every_ticks` old); straight
+        ahead before the first plan or past its last waypoint."""
+        ahead = np.zeros((0, 2)) if self.plan_world is None else \
+            to_ego(self.plan_world, e.xy, e.heading)
+        ahead = ahead[ahead[:, 0] > 0.0]
+        return np.concatenate([np.zeros((1, 2)), ahead if len(ahead) else [[1.0, 0.0]]])
+
+    def _box_occupied(self, world, returns: np.ndarray | None = None) -> bool:
+        """Whether a LiDAR return (`returns`, as `_returns`; a new scan when None) lies in
+        the creep box ahead of the ego (DriverConfig): the box swept along the planned
+        waypoints (straight ahead before the first plan), which the creep drives, so a car that
+        a pull-out steers past does not hold it."""
+        c, ego = self.config, world.config.ego
+        returns = self._returns(world) if returns is None else returns
+        inside = on_path(returns, self._path_ego(world.ego), ego.length_m / 2,
                          c.creep_clear_m, ego.width_m / 2 + c.creep_box_margin_m)
         return bool(inside.any())
+
+    def _scan(self, world, returns: np.ndarray) -> None:
+        """The emergency brake's scan of `returns` (as `_returns`; agent.emergency): the
+        nearest return on the path, tracked, and the movers' forecast."""
+        c, e, ego = self.config.emergency, world.ego, world.config.ego
+        half_len, path = ego.length_m / 2, self._path_ego(e)
+        margin = min(c.margin_m, c.margin_s * e.speed)
+        arc = path_arc(returns, path, ego.width_m / 2 + margin, half_len + c.range_m)
+        arc = arc[arc >= half_len] - half_len
+        gap = float(arc.min()) if len(arc) else math.inf
+        self.gap_track = self.gap_track.update(gap, e.speed, world.t)
+        if c.movers:
+            found = blobs(returns, c.range_m, c.mover_max_m)
+            cs, sn = math.cos(e.heading), math.sin(e.heading)
+            xy = e.xy + found[:, :1] * [cs, sn] + found[:, 1:] * [-sn, cs]
+            self.movers = self.movers.update(xy, world.t)
+            self.cross_gap = crossing_gap(self.movers, e.xy, e.heading, e.speed, path, half_len,
+                                          ego.width_m / 2 + c.margin_m, c)
+
+    def _aeb_kmh(self, world, target_kmh: float, returns: Callable[[], np.ndarray]) -> float:
+        """The target speed capped by the emergency brake (agent.emergency), `returns()` the
+        LiDAR scan of this tick (asked every `emergency.every_ticks` ticks); sets
+        `aeb_braking` where it brakes fully."""
+        c, e = self.config.emergency, world.ego
+        if self.tick % c.every_ticks == 0:
+            self._scan(world, returns())
+        cap, self.aeb_braking = self.gap_track.cap_mps(e.speed, world.t, c)
+        if math.isfinite(self.cross_gap):
+            cross = standing_cap_mps(self.cross_gap - e.speed * (world.t - self.gap_track.t_s), c)
+            cap, self.aeb_braking = min(cap, cross), self.aeb_braking or e.speed > cross
+        self.counts["aeb_capped"] += 3.6 * cap < target_kmh
+        self.counts["aeb_full_brake"] += self.aeb_braking
+        return min(target_kmh, 3.6 * cap)
 
     def _creep_kmh(self, target_kmh: float, speed_mps: float,
                    box_occupied: Callable[[], bool]) -> float:
@@ -265,25 +317,34 @@ class CoTDriver:
             self.creep_ticks = round(c.creep_s / self.dt)
         if self.creep_ticks > 0 and target_kmh < c.creep_kmh:
             self.creep_ticks -= 1
+            self.counts["creep"] += 1
             return c.creep_kmh
         return target_kmh
 
     def step(self, world) -> tuple[float, float, float]:
         e = world.ego
         self.dt = world.dt
+        self.counts["ticks"] += 1
         self.view.update(e.xy)
         kmh = e.speed * 3.6
         if self.tick % self.config.every_ticks == 0 or self.plan_world is None:
             self._infer(world, kmh, navigation(world, self.view, self.in_junction,
                                                self.expert_cfg, world.config.ego.length_m / 2))
             self.held_kmh = self._held_kmh(world.t)
-        self.tick += 1
         ahead = to_ego(self.plan_world, e.xy, e.heading)
         k = int(np.argmax(ahead[:, 0] > 1.0)) if np.any(ahead[:, 0] > 1.0) else len(ahead) - 1
         wx, wy = ahead[k]
         steer_scale = self.expert_cfg.carla_max_steer_rad / world.config.ego.max_steer_rad
-        target = self._creep_kmh(self.held_kmh, e.speed, lambda: self._box_occupied(world))
-        return pid_control(self.lon, self.lat, target, kmh, math.atan2(wy, wx), steer_scale)
+        returns = functools.cache(lambda: self._returns(world))  # one scan a tick at most
+        target = self._creep_kmh(self.held_kmh, e.speed,
+                                 lambda: self._box_occupied(world, returns()))
+        if self.config.aeb:
+            target = self._aeb_kmh(world, target, returns)
+        self.tick += 1
+        throttle, steer, brake = pid_control(self.lon, self.lat, target, kmh,
+                                             math.atan2(wy, wx), steer_scale)
+        return (0.0, steer, 1.0) if self.config.aeb and self.aeb_braking else (
+            throttle, steer, brake)
 
 
 class CheckpointDriver(CoTDriver):
@@ -378,5 +439,5 @@ class CheckpointDriver(CoTDriver):
         self._plan(e, out["waypoints"][0].double().numpy())
 
 
-__all__ = ["CheckpointDriver", "CoTDriver", "DriverConfig",
-           "dataset_cameras", "direct_target_kmh"]
+__all__ = ["CheckpointDriver", "CoTDriver", "DriverConfig", "dataset_cameras",
+           "direct_target_kmh"]

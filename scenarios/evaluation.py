@@ -28,6 +28,8 @@ Summary (`eval_summary`, `validate_eval_summary`; summary.json of drivecot-eval)
   "failed": [{"route_id", "error"}],         # routes whose job raised (why they crashed)
   "scenarios_left_out": [{"route_id", "name", "type", "reason"}], # scenarios of the routes
                                              # that could not be placed (results.json's)
+  "driver_stats": {name: int},               # results.json's driver_stats summed over the
+                                             # routes that have them (optional)
   "incomplete": {"done": int, "planned": int} # only while routes are still to run
 }
 """
@@ -39,7 +41,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from scenarios.criteria import INFRACTION_KINDS, MIN_SPEED, OUTSIDE_ROUTE
-from scenarios.metrics import LEFT_OUT_KEY, summarize, validate_summary
+from scenarios.metrics import DRIVER_STATS_KEY, LEFT_OUT_KEY, summarize, validate_summary
 
 EVAL_SCHEMA = "drivecot.eval/2"  # 2: "repetitions"
 GRACE_S = 0.1  # an infraction this long after its scenario finished still counts for it
@@ -143,6 +145,10 @@ def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: s
                                                                                    "IS")},
                    "infraction_counts": v["infraction_counts"]}
              for typ, v in sorted(per_type.items())}
+    stats: dict[str, int] = {}
+    for o in outcomes:
+        for k, v in o.results.get(DRIVER_STATS_KEY, {}).items():
+            stats[k] = stats.get(k, 0) + v
     return {"schema": EVAL_SCHEMA, "driver": str(driver), "routes_source": str(routes_source),
             "seed": int(seed), "repetitions": int(repetitions),
             "global": summarize([o.results for o in outcomes]),
@@ -150,13 +156,15 @@ def eval_summary(outcomes: Sequence[RouteOutcome], driver: str, routes_source: s
             "unattributed_infraction_counts": unattributed,
             "failed": [{"route_id": str(i), "error": str(e)} for i, e in failed],
             LEFT_OUT_KEY: [{"route_id": o.results["route_id"], **x} for o in outcomes
-                           for x in o.results.get(LEFT_OUT_KEY, [])]}
+                           for x in o.results.get(LEFT_OUT_KEY, [])],
+            **({DRIVER_STATS_KEY: stats} if stats else {})}
 
 
 _TOP = {"schema": str, "driver": str, "routes_source": str, "seed": int, "repetitions": int,
         "global": dict, "routes": list, "scenario_types": dict,
         "unattributed_infraction_counts": dict, "failed": list}
-_OPTIONAL = {"cot_on_policy": dict, LEFT_OUT_KEY: list, "incomplete": dict}
+_OPTIONAL = {"cot_on_policy": dict, LEFT_OUT_KEY: list, "incomplete": dict,
+             DRIVER_STATS_KEY: dict}
 _ROUTE = {"route_id": str, "town": str, "DS": float, "RC": float, "IS": float,
           "termination": str, "km_driven": float, "duration_s": float, "wall_s": float,
           "scenario_types": list, "infraction_counts": dict, "infractions": list,
@@ -287,6 +295,14 @@ def summary_markdown(d: dict) -> str:
                                  for m in ("precision", "recall")),
                             "/".join(str(v["rest"][k]) for k in ("tp", "fp", "fn")))
                            for h, v in d["cot_on_policy"].items()])]
+    stats = d.get(DRIVER_STATS_KEY, {})
+    if stats:
+        ticks = stats.get("ticks", 0)
+        lines += ["", "## The driver's safety layers", "",
+                  "Ticks in which each layer acted, over all routes.", "",
+                  *_table(("layer", "ticks", "share of ticks"),
+                          [(k, n, f"{100.0 * n / ticks:.2f} %" if ticks else "-")
+                           for k, n in stats.items() if k != "ticks"])]
     if d.get(LEFT_OUT_KEY):
         lines += ["", "## Scenarios left out", "",
                   "Scenarios of the route file that could not be placed; their routes ran "

@@ -27,7 +27,9 @@ results.json (one per route; `validate_results` checks it; SCHEMA names the vers
   "infractions_per_km": {kind: float},         # counts / max(km_driven, 0.001)
   "scenarios_left_out": [{"name": str, "type": str, "reason": str}],
                             # scenarios of the route that could not be placed (optional key)
-  "failure_message": str    # why the driver failed (termination agent_crashed; optional)
+  "failure_message": str,   # why the driver failed (termination agent_crashed; optional)
+  "driver_stats": {name: int}  # ticks in which each of the driver's own safety layers acted,
+                            # and "ticks" (optional: a driver with `stats()`, agent.driver)
 }
 summary (`summarize`):
 {"schema": "drivecot.summary/1", "n_routes": int, "DS": mean, "RC": mean, "IS": mean,
@@ -132,6 +134,7 @@ _TOP = {"schema": str, "route_id": str, "town": str, "seed": int, "driver": str,
 _INF = {"kind": str, "t_s": float, "xy": list, "actors": list, "detail": str}
 LEFT_OUT_KEY = "scenarios_left_out"
 FAILURE_KEY = "failure_message"
+DRIVER_STATS_KEY = "driver_stats"
 _LEFT_OUT = ("name", "type", "reason")
 
 
@@ -149,9 +152,15 @@ def validate_results(d: dict) -> None:
         if k not in d:
             raise ValueError(f"results: missing key {k!r}")
         _check_type(k, d[k], t)
-    extra = set(d) - set(_TOP) - {LEFT_OUT_KEY, FAILURE_KEY}
+    extra = set(d) - set(_TOP) - {LEFT_OUT_KEY, FAILURE_KEY, DRIVER_STATS_KEY}
     if extra:
         raise ValueError(f"results: unknown keys {sorted(extra)}")
+    stats = d.get(DRIVER_STATS_KEY, {})
+    if not isinstance(stats, dict) or not all(
+            isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool) and v >= 0
+            for k, v in stats.items()):
+        raise ValueError(f"results: {DRIVER_STATS_KEY} = {stats!r} must map names to counts "
+                         f">= 0")
     if not isinstance(d.get(FAILURE_KEY, ""), str):
         raise ValueError(f"results: {FAILURE_KEY} = {d[FAILURE_KEY]!r} must be a string")
     for i, x in enumerate(d.get(LEFT_OUT_KEY, [])):

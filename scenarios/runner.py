@@ -59,7 +59,7 @@ import numpy as np
 from scenarios.criteria import AGENT_CRASHED, MAX_TIME, Criteria, CriteriaConfig, Infraction
 from scenarios.deadline import LEADERBOARD_TIMEOUT_S, Watchdog
 from scenarios.evaluation import scenario_type
-from scenarios.metrics import route_results
+from scenarios.metrics import DRIVER_STATS_KEY, route_results
 from sim.config import WorldConfig
 from sim.follower import RouteFollower
 from sim.map import Map
@@ -335,6 +335,9 @@ def run_route(world_config: WorldConfig, route: Route, driver: Driver, seed: int
     results = route_results(route_id, town, seed, name, infractions, crit.progress.rc_pct,
                             reason, world.t, time.perf_counter() - t_wall, len(controls),
                             crit.progress.length_m, crit.progress.driven_m, left_out, failure)
+    stats = getattr(driver, "stats", None)
+    if callable(stats):
+        results[DRIVER_STATS_KEY] = {str(k): int(v) for k, v in stats().items()}
     log_path = results_path = None
     if out_dir is not None:
         out = Path(out_dir)

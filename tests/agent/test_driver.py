@@ -18,10 +18,12 @@ from agent.checkpoint import BEST_FILE, MODEL_FILE, save_model
 from agent.config import get_config
 from agent.data import DATASET_INFO
 from agent.decision import make_cot, prior_thresholds
-from agent.driver import CheckpointDriver, DriverConfig, direct_target_kmh, on_path
+from agent.driver import CheckpointDriver, CoTDriver, DriverConfig, direct_target_kmh
+from agent.emergency import EmergencyConfig
 from agent.model import DriveCoTAgent
 from expert.config import ExpertConfig
 from expert.cot import FinalDecision, decide
+from expert.route_view import to_ego
 from sim.config import WorldConfig
 from sim.route import random_route
 from sim.sensors.camera import rig
@@ -233,21 +235,6 @@ def test_the_creep_box_follows_the_planned_path(tmp_path):
         assert d._box_occupied(world) is blocks, (ahead_m, side_m)
 
 
-def test_on_path_is_the_straight_box_on_a_straight_path_and_bends_with_the_path():
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(-10.0, 10.0, (4000, 2))
-    box = (pts[:, 0] > 2.3) & (pts[:, 0] < 7.3) & (np.abs(pts[:, 1]) < 1.25)
-    assert box.sum() > 50
-    for path in (np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 0.0], [0.0, 0.0]]),
-                 np.array([[0.0, 0.0], [3.0, 0.0], [10.0, 0.0]])):
-        assert np.array_equal(on_path(pts, path, 2.3, 5.0, 1.25), box)
-    bend = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 10.0]])  # a right angle 3 m ahead
-    got = on_path(np.array([[4.5, 0.0], [3.5, 2.0], [3.0, 4.0], [3.0, 7.5]]), bend, 2.3, 5.0,
-                  1.0)
-    assert got.tolist() == [False, True, True, False]
-    assert on_path(np.zeros((0, 2)), bend, 2.3, 5.0, 1.0).shape == (0,)
-
-
 def test_a_brake_holds_for_hold_s_over_the_next_inferences(tmp_path):
     """Inferences 0.25 s apart: a brake seen once keeps the target at 0 for hold_s, then the
     lowest target of the inferences still inside the window decides; hold_s 0 is off."""
@@ -276,3 +263,93 @@ def test_the_shipped_default_agent_loads_and_drives():
     controls = np.array(_drive(d, 12))
     assert controls.shape == (12, 3) and np.all(np.abs(controls) <= 1)
     assert d.last_cot is not None
+
+
+class _BlindDriver(CoTDriver):
+    """A driver whose 'CoT' sees nothing: it always wants `kmh` along its route."""
+
+    name = "blind"
+
+    def __init__(self, kmh: float, config: DriverConfig):
+        super().__init__(config)
+        self.kmh = kmh
+
+    def _infer(self, world, kmh: float, nav) -> None:
+        e = world.ego
+        ahead = to_ego(self.view.route.points, e.xy, e.heading)
+        ahead = ahead[ahead[:, 0] > 0.5][:10]
+        self.target_kmh = self.kmh
+        self._plan(e, ahead)
+
+
+def _straight_start(world, length_m: float):
+    """A route on the highway whose first `length_m` m stay within 0.15 m of a straight line."""
+    for seed in range(50):
+        route = random_route(world.map, np.random.default_rng(seed), 300.0)
+        p = route.points[route.s - route.s[0] < length_m]
+        u = (p[-1] - p[0]) / np.linalg.norm(p[-1] - p[0])
+        if np.abs((p - p[0]) @ np.array([-u[1], u[0]])).max() < 0.15:
+            return route
+    raise AssertionError("no straight start")
+
+
+def _blind_run(config: DriverConfig, kind, start: tuple[float, float],
+               end: tuple[float, float], speed_mps: float, ticks: int):
+    """The blind driver at 12 m/s on a straight highway start, and one scripted actor of
+    `kind` from `start` to `end` (m ahead of the ego's centre, m to its right, at the start) at
+    `speed_mps`: (collisions, the closest centre distance m, the ego's speeds m/s (ticks,))."""
+    world = World(WorldConfig(map="highway", vehicles_count=0, pedestrians_count=0))
+    route = _straight_start(world, 150.0)
+    xy, h = route.points[0], float(route.heading[0])
+    fwd, right = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
+    world.reset(0, xy, h, ego_speed=12.0)
+    at = lambda f, r: xy + fwd * f + right * r  # noqa: E731
+    world.script_crossing(kind, at(*start), at(*end), speed_mps)
+    d = _BlindDriver(12.0 * 3.6, config)
+    d.reset(world.map, route)
+    hits, dist, speeds = 0, [], []
+    for _ in range(ticks):
+        hits += len(world.step(*d.step(world)))
+        t = world.actors()
+        dist.append(float(np.hypot(*(t.xy[t.id != 0][0] - world.ego.xy))))
+        speeds.append(world.ego.speed)
+    assert d.stats()["ticks"] == ticks
+    return hits, min(dist), np.array(speeds), d.stats()
+
+
+def test_the_emergency_brake_stops_a_blind_driver_short_of_a_standing_car():
+    """A driver that sees nothing drives into a car standing 45 m ahead; with the emergency
+    brake it stops about `emergency.gap_m` short of it (bumper to bumper) and stays there."""
+    from sim.types import ActorKind
+
+    car = (ActorKind.VEHICLE, (45.0, 0.0), (245.0, 0.0), 0.0)
+    assert _blind_run(DriverConfig(aeb=False), *car, 160)[0] >= 1
+    cfg = DriverConfig()
+    hits, dist, speeds, stats = _blind_run(cfg, *car, 300)
+    bumpers = dist - (4.9 + 4.6) / 2  # the ego's and the scripted car's half lengths
+    assert hits == 0 and 0.5 < bumpers < cfg.emergency.gap_m + 2.0
+    assert speeds[-40:].max() < 0.1
+    assert stats["aeb_full_brake"] > 0 and stats["aeb_capped"] > stats["aeb_full_brake"]
+
+
+def test_the_emergency_brake_tracks_a_car_that_drives_at_the_ego_speed():
+    """A car 25 m ahead at the ego's 12 m/s: after its first scans the brake knows it moves and
+    leaves the blind driver at its speed."""
+    from sim.types import ActorKind
+
+    _, dist, speeds, stats = _blind_run(DriverConfig(), ActorKind.VEHICLE, (25.0, 0.0),
+                                        (225.0, 0.0), 12.0, 100)
+    assert speeds.min() > 11.0 and dist > 20.0 and stats["aeb_full_brake"] == 0
+
+
+def test_the_emergency_brake_forecasts_a_pedestrian_walking_into_the_path():
+    """A pedestrian 3.5 m to the right, 16 m ahead, walks across at 2 m/s: seen only once on
+    the path, the ego cannot stop (it hits it with the movers' forecast off); tracked while it
+    walks towards the path, it stops in time."""
+    from sim.types import ActorKind
+
+    ped = (ActorKind.PEDESTRIAN, (16.0, 3.5), (16.0, -6.0), 2.0)
+    off = DriverConfig(emergency=EmergencyConfig(movers=False))
+    assert _blind_run(off, *ped, 60)[0] >= 1
+    hits, _, speeds, _ = _blind_run(DriverConfig(), *ped, 60)
+    assert hits == 0 and speeds.min() < 12.0

@@ -126,6 +126,9 @@ def test_a_wrong_type_names_the_class_the_field_the_value_and_the_type(cls, data
     (WorldConfig, {"vehicles_count": -2}, "'vehicles_count' = -2 must be an integer >= 0"),
     (LightConfig, {"top_rows": 4}, "LightConfig: top_rows 4 must be >= 8"),
     (DriverConfig, {"every_ticks": 3}, "every_ticks 3 must divide"),
+    (DriverConfig, {"emergency": {"every_ticks": 0}}, "every_ticks 0 must be >= 1"),
+    (DriverConfig, {"emergency": {"decel_mps2": 0.0}},
+     "EmergencyConfig: decel_mps2 0.0 must be > 0"),
     (GenerateConfig, {"beta": 2.0}, "beta 2.0 must be in [0, 1]"),
     (TrainConfig, [1, 2], "TrainConfig: config = [1, 2] must be a JSON object"),
 ])

@@ -83,6 +83,8 @@ def _outcomes() -> list[RouteOutcome]:
                      "routes/b/results.json")
     b.results["scenarios_left_out"] = [{"name": "ParkingExit_1", "type": "ParkingExit",
                                         "reason": "no free parking spot"}]
+    a.results["driver_stats"] = {"ticks": 1200, "creep": 30, "aeb_full_brake": 6}
+    b.results["driver_stats"] = {"ticks": 800, "creep": 10, "aeb_full_brake": 0}
     return [a, b]
 
 
@@ -113,6 +115,8 @@ def test_eval_summary_means_counts_and_per_scenario_type():
     assert "| DS | RC | IS |" in md and f"| {g['DS']:.2f} | 70.00 |" in md
     assert "| HardBreakRoute | 1 |" in md and "- c: ValueError: boom" in md
     assert "| red_light | 1 | 1.43 |" in md
+    assert s["driver_stats"] == {"ticks": 2000, "creep": 40, "aeb_full_brake": 6}
+    assert "| creep | 40 | 2.00 % |" in md and "| aeb_full_brake | 6 | 0.30 % |" in md
 
 
 @pytest.mark.parametrize(("path", "value", "match"), [

@@ -95,6 +95,8 @@ def test_results_schema_and_summary():
     lambda r: r.update(extra=1),
     lambda r: r["infraction_counts"].update(red_light=5),
     lambda r: r.update(scenarios_left_out=[{"name": "x", "type": "ParkingExit"}]),
+    lambda r: r.update(driver_stats={"creep": -1}),
+    lambda r: r.update(driver_stats={"creep": 1.5}),
 ])
 def test_schema_violations_are_reported(breakage):
     r = _results("0", [inf(COLLISION_VEHICLE)], 50.0, "route_dev", 1.0)
