@@ -28,7 +28,12 @@ from expert.cot import (
 )
 from sim.types import LightState, RoadOption
 
-DECISION_INPUTS = ("ego_speed_kmh", "command", "target_point", "near_point", "speed_limit_kmh")
+DECISION_INPUTS = ("ego_speed_kmh", "command", "target_point", "near_point", "speed_limit_kmh",
+                   "junction", "junction_distance_m")
+"""What the decision takes from the navigation (expert.navigation, as the expert labels it)
+rather than from the model's heads: the ego's speed and its lane's limit, the route's command
+and points, whether the ego is inside a junction and how far the next one is. The junction
+head and the junction-distance regression are then auxiliary targets only."""
 CLASS_NAMES = frozenset(h.name for h in COT_CLASS_HEADS)
 BINARY_NAMES = tuple(h.name for h in COT_CLASS_HEADS if h.classes == 2)
 CLASS_CUTS = {"ahead_decision.brake": ("ahead_decision", int(AheadDecision.BRAKE))}
@@ -119,8 +124,8 @@ def predicted_classes(out: Mapping[str, torch.Tensor],
 def predicted_cots(out: Mapping[str, torch.Tensor], inputs: Mapping[str, torch.Tensor],
                    thresholds: Mapping[str, float] | None = None) -> list[CoT]:
     """One CoT per sample of a CoT-mode model's outputs (B = batch): classes by
-    `predicted_classes`, regressions as predicted (ahead speed = ego speed + relative speed);
-    `inputs` holds DECISION_INPUTS as (B,) / (B, 2) tensors."""
+    `predicted_classes`, regressions as predicted (ahead speed = ego speed + relative speed),
+    DECISION_INPUTS from `inputs` ((B,) / (B, 2) tensors)."""
     b = out["waypoints"].shape[0]
     values = {k: t.float() for k, t in out.items() if k not in CLASS_NAMES}
     values |= predicted_classes(out, thresholds)

@@ -6,7 +6,8 @@ What the agent sees: the six cameras of its training dataset (their calibration 
 the run's `dataset.json`, written by drivecot-train), rendered from the world, passed through
 JPEG at the dataset's quality (the lossy step the training images went through) and decoded
 at the model's resolution; its own speed; the route (the navigation command of the next
-junction and a target point 30 m along it, as the expert's labels define them); the speed
+junction, how far that junction is and whether the ego is inside one, and a target point 30 m
+along it, as the expert's labels define them: expert.navigation); the speed
 limit of its lane (from the map, as a driver reads signs); and, for its two safety layers
 only (the creep net's box and the emergency brake, agent.emergency; the CoT never sees it),
 the roof LiDAR. Nothing else of the world.
@@ -419,7 +420,10 @@ class CheckpointDriver(CoTDriver):
                   "command": torch.tensor([int(nav.command)]),
                   "target_point": torch.tensor(nav.target_point[None], dtype=torch.float32),
                   "near_point": torch.tensor(nav.near_point[None], dtype=torch.float32),
-                  "speed_limit_kmh": torch.tensor([limit_kmh], dtype=torch.float32)}
+                  "speed_limit_kmh": torch.tensor([limit_kmh], dtype=torch.float32),
+                  "junction": torch.tensor([int(nav.junction)]),
+                  "junction_distance_m": torch.tensor([nav.junction_distance_m],
+                                                      dtype=torch.float32)}
         with torch.inference_mode():
             out = self.model(clip[None], *(inputs[k] for k in MODEL_INPUTS[1:]))
         if self.mcfg.direct_decision:

@@ -26,11 +26,14 @@ def _outputs(b: int = 1, **classes: int) -> dict[str, torch.Tensor]:
     return out
 
 
-def _inputs(b: int = 1, command: RoadOption = RoadOption.LANEFOLLOW, ego_kmh: float = 40.0):
+def _inputs(b: int = 1, command: RoadOption = RoadOption.LANEFOLLOW, ego_kmh: float = 40.0,
+            junction: bool = False, junction_m: float = 50.0):
     return {"ego_speed_kmh": torch.full((b,), ego_kmh), "command": torch.full((b,), int(command)),
             "target_point": torch.tensor([[30.0, 0.0]] * b),
             "near_point": torch.tensor([[5.0, 0.0]] * b),
-            "speed_limit_kmh": torch.full((b,), 50.0)}
+            "speed_limit_kmh": torch.full((b,), 50.0),
+            "junction": torch.full((b,), int(junction)),
+            "junction_distance_m": torch.full((b,), junction_m)}
 
 
 def test_the_decision_is_the_experts_decide():
@@ -48,9 +51,22 @@ def test_predicted_red_light_hazard_brakes():
 def test_no_hazard_drives_at_the_speed_limit_and_turns_cautiously_in_a_junction():
     final, speed = final_decisions(_outputs(), _inputs())
     assert final.tolist() == [FinalDecision.SPEED_LIMIT] and speed.tolist() == [50.0]
-    final, speed = final_decisions(_outputs(junction=1), _inputs(command=RoadOption.LEFT))
+    final, speed = final_decisions(_outputs(), _inputs(command=RoadOption.LEFT, junction=True,
+                                                       junction_m=0.0))
     assert final.tolist() == [FinalDecision.CAUTIOUS_TURN]
     assert speed.tolist() == [ExpertConfig().cautious_turn_kmh]
+
+
+def test_the_junction_comes_from_the_navigation_not_the_heads():
+    """The junction head and the junction-distance regression do not move the decision: the
+    route's junction flag and distance do (DECISION_INPUTS)."""
+    out = _outputs(junction=1)
+    out["junction_distance_m"] = torch.zeros(1)
+    final, _ = final_decisions(out, _inputs(command=RoadOption.LEFT))
+    assert final.tolist() == [FinalDecision.SPEED_LIMIT]
+    cot = predicted_cots(out, _inputs(command=RoadOption.LEFT, junction_m=5.0))[0]
+    assert cot.final_decision == FinalDecision.CAUTIOUS_TURN and not cot.junction
+    assert cot.junction_distance_m == 5.0
 
 
 def test_the_ahead_decision_decides_even_where_the_existence_head_misses_it():
