@@ -180,8 +180,7 @@ def crossing_gap(movers: Movers, ego_xy: np.ndarray, ego_heading: float, ego_spe
     """The gap (m from the front bumper; inf: none) of the nearest place on the path where a
     mover's straight-line forecast meets the ego (module docstring). `path` (K, 2) in the ego
     frame; `half_width_m` the corridor's half width."""
-    moving = (movers.seen >= 2) & (np.hypot(*movers.vel.T) >= cfg.mover_min_mps) \
-        if len(movers.seen) else np.zeros(0, bool)
+    moving = (movers.seen >= 2) & (np.hypot(*movers.vel.T) >= cfg.mover_min_mps)
     if not moving.any():
         return math.inf
     t = np.arange(0.0, cfg.horizon_s + 1e-9, 0.1)  # (T,)
