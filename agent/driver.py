@@ -55,7 +55,7 @@ from expert.cot import CoT, FinalDecision, decide
 from expert.forecast import pid_control
 from expert.navigation import Navigation, navigation
 from expert.pid import PID
-from expert.route_view import RouteView, to_ego
+from expert.route_view import RouteView, to_ego, to_world
 from sim.fields import from_file
 from sim.map import Map
 from sim.route import Route
@@ -194,7 +194,6 @@ class CoTDriver:
         self.gap_track = GapTrack()  # the nearest return on the path (agent.emergency)
         self.movers = Movers()
         self.cross_gap = math.inf  # m, where a mover's forecast meets the ego (inf: none)
-        self.aeb_braking = False  # whether the last step braked fully for the emergency brake
         self.counts = dict.fromkeys(STATS, 0)  # ticks in which each safety layer acted
 
     def _infer(self, world, kmh: float, nav: Navigation) -> None:
@@ -208,10 +207,7 @@ class CoTDriver:
 
     def _plan(self, e, waypoints_ego: np.ndarray) -> None:
         """Keep waypoints (10, 2) of the ego frame now as the plan, in the world frame."""
-        wp = np.asarray(waypoints_ego, np.float64)
-        c, s = math.cos(e.heading), math.sin(e.heading)
-        self.plan_world = e.xy + np.stack([wp[:, 0] * c - wp[:, 1] * s,
-                                           wp[:, 0] * s + wp[:, 1] * c], axis=1)
+        self.plan_world = to_world(np.asarray(waypoints_ego, np.float64), e.xy, e.heading)
 
     def _stop_sign_state(self, cot: CoT, e) -> CoT:
         """The CoT with the stop-sign hazard dropped while the sign counts as cleared
@@ -275,27 +271,28 @@ class CoTDriver:
         gap = float(arc.min()) if len(arc) else math.inf
         self.gap_track = self.gap_track.update(gap, e.speed, world.t)
         if c.movers:
-            found = blobs(returns, c.range_m, c.mover_max_m)
+            found = blobs(returns, c.range_m, c.mover_max_m)  # ego frame -> world:
             cs, sn = math.cos(e.heading), math.sin(e.heading)
             xy = e.xy + found[:, :1] * [cs, sn] + found[:, 1:] * [-sn, cs]
             self.movers = self.movers.update(xy, world.t)
             self.cross_gap = crossing_gap(self.movers, e.xy, e.heading, e.speed, path, half_len,
                                           ego.width_m / 2 + c.margin_m, c)
 
-    def _aeb_kmh(self, world, target_kmh: float, returns: Callable[[], np.ndarray]) -> float:
-        """The target speed capped by the emergency brake (agent.emergency), `returns()` the
-        LiDAR scan of this tick (asked every `emergency.every_ticks` ticks); sets
-        `aeb_braking` where it brakes fully."""
+    def _aeb_kmh(self, world, target_kmh: float, returns: Callable[[], np.ndarray]
+                 ) -> tuple[float, bool]:
+        """(the target speed capped by the emergency brake (agent.emergency), whether it
+        brakes fully); `returns()` the LiDAR scan of this tick (asked every
+        `emergency.every_ticks` ticks)."""
         c, e = self.config.emergency, world.ego
         if self.tick % c.every_ticks == 0:
             self._scan(world, returns())
-        cap, self.aeb_braking = self.gap_track.cap_mps(e.speed, world.t, c)
+        cap, full = self.gap_track.cap_mps(e.speed, world.t, c)
         if math.isfinite(self.cross_gap):
             cross = standing_cap_mps(self.cross_gap - e.speed * (world.t - self.gap_track.t_s), c)
-            cap, self.aeb_braking = min(cap, cross), self.aeb_braking or e.speed > cross
+            cap, full = min(cap, cross), full or e.speed > cross
         self.counts["aeb_capped"] += 3.6 * cap < target_kmh
-        self.counts["aeb_full_brake"] += self.aeb_braking
-        return min(target_kmh, 3.6 * cap)
+        self.counts["aeb_full_brake"] += full
+        return min(target_kmh, 3.6 * cap), full
 
     def _creep_kmh(self, target_kmh: float, speed_mps: float,
                    box_occupied: Callable[[], bool]) -> float:
@@ -339,13 +336,13 @@ class CoTDriver:
         returns = functools.cache(lambda: self._returns(world))  # one scan a tick at most
         target = self._creep_kmh(self.held_kmh, e.speed,
                                  lambda: self._box_occupied(world, returns()))
+        full = False
         if self.config.aeb:
-            target = self._aeb_kmh(world, target, returns)
+            target, full = self._aeb_kmh(world, target, returns)
         self.tick += 1
         throttle, steer, brake = pid_control(self.lon, self.lat, target, kmh,
                                              math.atan2(wy, wx), steer_scale)
-        return (0.0, steer, 1.0) if self.config.aeb and self.aeb_braking else (
-            throttle, steer, brake)
+        return (0.0, steer, 1.0) if full else (throttle, steer, brake)
 
 
 class CheckpointDriver(CoTDriver):

@@ -80,6 +80,13 @@ def to_ego(points: np.ndarray, ego_xy: np.ndarray, ego_heading: float) -> np.nda
     return np.stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c], axis=1)
 
 
+def to_world(points: np.ndarray, ego_xy: np.ndarray, ego_heading: float) -> np.ndarray:
+    """Ego-frame points (N, 2) (x forward, y right) into the world, m: `to_ego`'s inverse."""
+    c, s = math.cos(ego_heading), math.sin(ego_heading)
+    return ego_xy + np.stack([points[:, 0] * c - points[:, 1] * s,
+                              points[:, 0] * s + points[:, 1] * c], axis=1)
+
+
 def next_junction(view: RouteView, in_junction: np.ndarray, lookahead_m: float,
                   half_len_m: float, inside: bool) -> tuple[float, RoadOption]:
     """Distance (m) from the ego's front to the next junction entry on the route (0 inside one,
